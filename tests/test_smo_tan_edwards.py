@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 
 from symfdi.errors import ConditionError, SolverError, SpecError
 from symfdi.observers import _lmi
+from symfdi.observers import canonical as cn
 from symfdi.observers import smo_tan_edwards as te
 from tests.strategies import canonical_dims, canonical_system, seeds, wheelchair_matrices
 from tests.test_smo_edwards_spurgeon import model, simulate, wheelchair_model
@@ -55,12 +56,34 @@ def check_te(d, A, E, C):
     assert d.report["A22s_lyapunov_max_eig"] < 0
 
 
+def sliding_observability(A, E, C):
+    """How observable the free modes of the sliding motion are (PBH): over the
+    eigenvalues λ of the observable part (A°22, A°21) of (A11, A211) (the
+    invariant zeros, eig A°11, left out), min σ_min([A°22 − λ I; A°21]) / max(1, ‖A11‖)."""
+    f = cn.output_form(A, E, C)
+    _, _, A22o, A21o = f.staircase_blocks()
+    k = A22o.shape[0]
+    if k == 0:
+        return np.inf
+    return min(np.linalg.svd(np.vstack([A22o - lam * np.eye(k), A21o]), compute_uv=False)[-1]
+               for lam in np.linalg.eigvals(A22o)) / max(1.0, np.linalg.norm(f.A11, 2))
+
+
 @settings(max_examples=6, deadline=None)
 @given(seeds, st.sampled_from([True, False]), st.data())
 def test_identities_random_systems(seed, square, data):
     n, p, q, r = data.draw(canonical_dims(square=square, max_n=5))
     A, E, C, z = canonical_system(seed, n, p, q, r)
-    d = te.design(model(A, E, C), "te", {})
+    try:
+        d = te.design(model(A, E, C), "te", {})
+    except SolverError as exc:
+        # refused only where the sliding motion has a nearly unobservable mode
+        # (nearly an invariant zero): placing it needs a P of condition ~1e7,
+        # and the strict check is then at rounding level (e.g. seed 1412982,
+        # (3, 2, 1, 0): coupling 8.4e-4 of the mode +0.91)
+        assert "fails" in str(exc)
+        assert sliding_observability(A, E, C) < 1e-2
+        return
     check_te(d, A, E, C)
     zdecay = -np.max(z.real) if z.size else np.inf
     assert d.scalars["alpha"] == pytest.approx(min(1.0, zdecay / 2))

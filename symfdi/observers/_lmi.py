@@ -40,7 +40,8 @@ n = 40, SCS 413 s).  P is now a symmetric cvxpy Variable with the equality
 canonicalized in 1.5 s), and the recovered P is projected onto the subspace
 (the smallest symmetric correction, :func:`project_equality`), so the
 equality still holds to rounding (the solver leaves a residual ~1e-13).
-Clarabel then needs 4.4 s at n = 20 and 98 s at n = 40 for Walcott–Żak.
+Clarabel then needs 3.5–4.4 s at n = 20, 98 s at n = 40 and over 1200 s at
+n = 60 for Walcott–Żak.
 For n ≥ 20 nearly all the time is the interior-point solver's (dense
 PSD-cone blocks in its KKT system, the 2n × 2n disk LMI the largest); SCS
 (``SOLVER = "SCS"``) is faster from n = 40 on (Walcott–Żak 18 s at n = 40,
@@ -86,12 +87,18 @@ SOLVER = "CLARABEL"
 #: start for either: cvxpy would otherwise re-use the solver object of the
 #: previous solve of a cached problem (Clarabel: its data equilibration; SCS:
 #: its solution as the starting point), and a design would depend on what was
-#: solved before (3e-6 relative in G for Clarabel).
+#: solved before (3e-6 relative in G for Clarabel).  Clarabel drops the explicit
+#: zeros of the conic data: a parametrized problem keeps every structurally
+#: possible entry (e.g. of ``Y C`` where C = [0 T0]), and with them Clarabel
+#: broke down on 3 of 2000 small random Tan–Edwards problems that the plain
+#: form solves.
 SOLVER_SETTINGS = {
     "CLARABEL": {"margin": 1e-6,
-                 "attempts": (("default tolerances", {"warm_start": False}),
-                              ("duality gap 1e-6", {"tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6,
-                                                    "warm_start": False}))},
+                 "attempts": (("default tolerances",
+                               {"warm_start": False, "input_sparse_dropzeros": True}),
+                              ("duality gap 1e-6",
+                               {"tol_gap_abs": 1e-6, "tol_gap_rel": 1e-6, "warm_start": False,
+                                "input_sparse_dropzeros": True}))},
     "SCS": {"margin": 1e-3,
             "attempts": (("eps 1e-6", {"eps_abs": 1e-6, "eps_rel": 1e-6,
                                        "max_iters": 50000, "warm_start": False}),)},
@@ -112,7 +119,8 @@ class SolveInfo:
     """Status and timings of one convex program (seconds).
 
     ``solve_time`` is the solver's own time, ``compile_time`` cvxpy's
-    canonicalization (0 when a cached problem was re-solved),
+    canonicalization (1–2 ms when a cached problem is re-solved: the new
+    Parameter values are applied to the stored conic form),
     ``total_time`` the wall time of the solve calls (both included),
     ``build_time`` the time spent building the cvxpy problem (0 when it came
     from the cache); all summed over the attempts.
@@ -219,7 +227,8 @@ def region_constraints(P, Y, A: np.ndarray, C: np.ndarray, *, alpha: float,
 
     ``He(P A − Y C) + 2 α P ≼ −ε I`` (every eigenvalue has Re < −α) and, if
     ``radius`` is given, the disk ``|λ| < radius`` (Chilali & Gahinet 1996,
-    the disk of centre 0 for ``A_0ᵀ`` with Lyapunov matrix P).
+    the disk of centre 0 for ``A_0ᵀ`` with Lyapunov matrix P).  A, C, alpha,
+    radius and eps may be cvxpy Parameters (the products stay DPP).
     """
     import cvxpy as cp
 

@@ -48,6 +48,10 @@ O(n⁴)–O(n⁵) of a textbook implementation:
    ``method`` then says so.  The error and κ(X) are always reported, never
    hidden: the caller decides whether they are good enough.
 
+Steps 1–5 run with one OpenBLAS thread (restored afterwards): every
+operation is small, and on a loaded 2-core machine BLAS threads made the
+sweeps 5–10 times slower (benchmarks/RESULTS.md, section 1).
+
 A repeated pole (multiplicity ≤ rank B) gets linearly independent
 eigenvectors from the same S_j, so the closed loop is non-defective.  For a
 single input (r = 1) every S_j is one-dimensional, X is fixed and no sweep
