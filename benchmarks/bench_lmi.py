@@ -156,6 +156,17 @@ def _wz_variants(n: int) -> dict:
     return out
 
 
+def _scs_settings() -> str:
+    """The SCS attempts of ``_lmi.SOLVER_SETTINGS`` as text (if the module has them)."""
+    from symfdi.observers import _lmi
+
+    st = getattr(_lmi, "SOLVER_SETTINGS", {}).get("SCS")
+    if not st:
+        return " (SCS defaults)"
+    att = "; ".join(f"{label}: `{kw}`" for label, kw in st.get("attempts", ()))
+    return f" (`_lmi.SOLVER_SETTINGS['SCS']`: margin {st.get('margin')}, {att})"
+
+
 def _outcome(err: str | None) -> str:
     """A short classification of a design's failure message."""
     if not err:
@@ -266,7 +277,8 @@ def run(deadline: float | None = None) -> Section:
                 for n, d in variants.items() for how, v in d.items()]
     sec.text = "\n".join([
         "Random stable plants, p = n/4 outputs (≥ 2), one actuator fault channel. SCS runs "
-        f"with its default tolerances and `time_limit_secs = {SCS_TIME_LIMIT_S:g}`. "
+        f"with the design code's own settings{_scs_settings()} plus "
+        f"`time_limit_secs = {SCS_TIME_LIMIT_S:g}`. "
         "Walcott–Żak with `speedup = 1`, Tan–Edwards with its defaults. Columns: total design "
         "time; time outside `Problem.solve` (parametrizing P, building the expressions, "
         "existence checks, recovering and checking the matrices); cvxpy canonicalization "

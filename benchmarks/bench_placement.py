@@ -100,7 +100,7 @@ def _robustness(cases: int = 40):
     from tests.strategies import random_system, stable_poles
 
     rows = {"symfdi": [], "scipy": [], "slycot": []}
-    kap = []
+    kap, miss_kappa = [], []
     for seed in range(cases):
         rng = np.random.default_rng(10_000 + seed)
         n = int(rng.integers(4, 16))
@@ -114,12 +114,14 @@ def _robustness(cases: int = 40):
             r = scipy.signal.place_poles(A, B, poles)
         rows["scipy"].append(relative_error(np.linalg.eigvals(A - B @ r.gain_matrix), poles))
         kap.append(pl.kappa / np.linalg.cond(r.X))
+        if pl.pole_error > 1e-8:
+            miss_kappa.append((pl.kappa, float(np.linalg.cond(r.X))))
         try:
             Kv = _slycot(A, B, poles)
             rows["slycot"].append(relative_error(np.linalg.eigvals(A - B @ Kv), poles))
         except Exception:      # noqa: BLE001 - slycot refuses some repeated-pole cases
             rows["slycot"].append(np.inf)
-    return rows, np.array(kap)
+    return rows, np.array(kap), miss_kappa
 
 
 def run() -> Section:
@@ -194,7 +196,7 @@ def run() -> Section:
     sec.data["ratio_n100"] = ratio100
 
     t0 = time.perf_counter()
-    rob, kap = _robustness()
+    rob, kap, miss_kappa = _robustness()
     t_rob = time.perf_counter() - t0
     rob_rows = [[name, f"{np.mean(np.asarray(v) <= 1e-8) * 100:.0f} %",
                  fmt(np.median(v), ".1e"), fmt(np.max(v), ".1e")] for name, v in rob.items()]
@@ -224,8 +226,12 @@ def run() -> Section:
         "",
         f"Harder random systems ({len(kap)} draws, n = 4…15, m = 2…4, real/complex and "
         f"repeated poles from tests/strategies; {t_rob:.0f} s): share of gains with pole "
-        "error ≤ 1e-8, median and worst error. Misses are ill-conditioned draws "
-        "(κ(X) ≥ 1e6 for every method), where the error is reported in the Placement.",
+        "error ≤ 1e-8, median and worst error."
+        + (f" symfdi's misses are ill-conditioned draws: κ(X) "
+           f"{min(k for k, _ in miss_kappa):.1e} … {max(k for k, _ in miss_kappa):.1e} "
+           f"(scipy's on the same draws {min(k for _, k in miss_kappa):.1e} … "
+           f"{max(k for _, k in miss_kappa):.1e}); the error is reported in the Placement."
+           if miss_kappa else ""),
         "",
         table(["method", "≤ 1e-8", "median error", "worst error"], rob_rows),
         "",
@@ -245,9 +251,16 @@ def _plot(results):
 
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
     for name, mk in (("symfdi", "o-"), ("scipy", "s-"), ("slycot", "^-")):
-        ns = [r["n"] for r in results if name in r and "time" in r[name]]
-        ax[0].loglog(ns, [r[name]["time"] for r in results if r["n"] in ns], mk, label=name)
-        ax[1].loglog(ns, [max(r[name]["pole_error"], 1e-17) for r in results if r["n"] in ns],
+        pts = [r for r in results if name in r and "time" in r[name]]
+        ok = [r for r in pts if not r[name].get("lower_bound")]
+        line = ax[0].loglog([r["n"] for r in ok], [r[name]["time"] for r in ok], mk, label=name)
+        for r in pts:
+            if r[name].get("lower_bound"):
+                ax[0].loglog([r["n"]], [r[name]["time"]], "^", mfc="none",
+                             color=line[0].get_color(), ms=10)
+                ax[0].annotate(f"> {r[name]['time']:.0f} s (stopped)", (r["n"], r[name]["time"]),
+                               textcoords="offset points", xytext=(-90, 6), fontsize=8)
+        ax[1].loglog([r["n"] for r in ok], [max(r[name]["pole_error"], 1e-17) for r in ok],
                      mk, label=name)
     ax[0].set_xlabel("n")
     ax[0].set_ylabel("time [s]")

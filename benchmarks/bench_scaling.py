@@ -53,6 +53,7 @@ def run(lmi_rows=None, deadline: float | None = None) -> Section:
     missing = [k for k in OPTIONS if k not in KINDS]
     res = {k: [] for k in kinds}
     notes = {}
+    cond_share = {}
     from_lmi = set()
     if lmi_rows:
         for k in LMI_KINDS:
@@ -88,6 +89,17 @@ def run(lmi_rows=None, deadline: float | None = None) -> Section:
                     return f"{type(exc).__name__}: {exc}"
             t, err = best_time(design, repeat=3, budget=2.0)
             res[k].append((n, t, err))
+        if res[k] and hasattr(mod, "conditions") and res[k][-1][1] < 60.0:
+            n, t_all, _ = res[k][-1]
+            pl = plant(n)
+
+            def checks():
+                try:
+                    mod.conditions(pl, dict(OPTIONS[k]))
+                except Exception:      # noqa: BLE001 - a failing condition still took the time
+                    pass
+            t_c, _ = best_time(checks, repeat=3, budget=2.0)
+            cond_share[k] = (n, t_c, t_all)
         print(f"  scaling {k}: " + ", ".join(f"n={n} {t:.3g}s" for n, t, _ in res[k]), flush=True)
     cols = sorted(set(NS) | {n for v in res.values() for n, _, _ in v})
     rows, slopes = [], {}
@@ -100,7 +112,9 @@ def run(lmi_rows=None, deadline: float | None = None) -> Section:
                                              ", ".join(str(n) for n, _, _ in res[k])
                                              if k in from_lmi else notes.get(k, ""))])
     sec.data = {"times": {k: [(n, t, e) for n, t, e in v] for k, v in res.items()},
-                "slopes": slopes, "missing": missing}
+                "slopes": slopes, "missing": missing, "conditions": cond_share}
+    cond_rows = [[k, n, fmt(tc), fmt(ta), fmt(tc / ta, ".0%") if ta > 0 else "–"]
+                 for k, (n, tc, ta) in cond_share.items()]
     refused = {k: [(n, e) for n, _, e in v if e] for k, v in res.items()}
     ref_lines = [f"- {k}, n = {n}: {e[:160]}" for k, v in refused.items() for n, e in v]
     sec.text = "\n".join([
@@ -110,6 +124,12 @@ def run(lmi_rows=None, deadline: float | None = None) -> Section:
                                                for k, o in OPTIONS.items()) + ".",
         "",
         table(["kind"] + [f"n = {n} [s]" for n in cols] + ["log–log slope", "note"], rows),
+        "",
+        "Where the time goes at the largest n of each kind measured here: the existence "
+        "checks alone (`conditions()`, timed like the design: best of up to 3) against the "
+        "whole design (a share above 100 % is load noise between the two measurements):",
+        "",
+        table(["kind", "n", "conditions [s]", "design [s]", "share"], cond_rows),
         "",
         ("Missing kinds: " + ", ".join(missing)) if missing else "",
         "Refusals (time of the refusal shown; not used for the slope):" if ref_lines else "",
