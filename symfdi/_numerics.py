@@ -20,6 +20,7 @@ __all__ = [
     "as_matrix",
     "relative_error",
     "freeze",
+    "real_schur",
 ]
 
 EPS = float(np.finfo(float).eps)
@@ -101,3 +102,23 @@ def freeze(a: np.ndarray) -> np.ndarray:
     out = np.array(a, copy=True)
     out.setflags(write=False)
     return out
+
+
+def real_schur(A: np.ndarray):
+    """Real Schur form ``A = Z T Zᵀ`` and the eigenvalue at each diagonal
+    position (a 2x2 block gives a conjugate pair, + imaginary part first)."""
+    T, Z = sla.schur(A, output="real")
+    n = A.shape[0]
+    w = np.empty(n, dtype=complex)
+    i = 0
+    while i < n:
+        if i + 1 < n and T[i + 1, i] != 0.0:
+            a, b, c, d = T[i, i], T[i, i + 1], T[i + 1, i], T[i + 1, i + 1]
+            re = (a + d) / 2
+            im = np.sqrt(max(-(b * c) - ((a - d) / 2) ** 2, 0.0))
+            w[i], w[i + 1] = complex(re, im), complex(re, -im)
+            i += 2
+        else:
+            w[i] = T[i, i]
+            i += 1
+    return T, Z, w

@@ -3,12 +3,15 @@ observable decomposition (symfdi.analysis.observability)."""
 
 from __future__ import annotations
 
+import contextlib
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from symfdi._numerics import relative_error
+from symfdi.analysis import observability as obs
 from symfdi.analysis import (controllable, controllable_staircase, detectable,
                              no_uncontrollable_boundary_modes, observable,
                              observable_decomposition, pbh, positive_definite,
@@ -18,6 +21,17 @@ from tests.strategies import random_system, seeds, stable_poles, unobservable_sy
 
 slycot = pytest.importorskip("slycot")
 control = pytest.importorskip("control")
+
+
+@contextlib.contextmanager
+def screen_off():
+    """pbh without its eigenvector screen (every eigenvalue by an SVD)."""
+    old = obs.SCREEN_MIN_N
+    obs.SCREEN_MIN_N = 10 ** 9
+    try:
+        yield
+    finally:
+        obs.SCREEN_MIN_N = old
 
 
 def _check_decomposition(A, C, dec, n_o, fixed, tol_struct=1e-10):
@@ -190,3 +204,88 @@ def test_definiteness_conditions():
 def test_pbh_empty_system():
     r = pbh(np.zeros((0, 0)), np.zeros((1, 0)).reshape(1, 0))
     assert r.eigenvalues.size == 0 and r.modes.size == 0
+
+
+# ---------------------------------------------------------------------------
+# the eigenvector screen of large PBH tests
+@settings(max_examples=12, deadline=None)
+@given(seed=seeds, n=st.integers(2, 60), p=st.integers(1, 4),
+       kind=st.sampled_from(["random", "unobservable", "repeated"]))
+def test_eigenvector_bounds_are_lower_bounds(seed, n, p, kind):
+    rng = np.random.default_rng(seed)
+    if kind == "unobservable":
+        n_u = min(3, n - 1)
+        A, C, _ = unobservable_system(seed, n - n_u, stable_poles(rng, n_u), p)
+    else:
+        A, _, C, _, _ = random_system(seed, n, 1, p)
+        if kind == "repeated":      # a double eigenvalue: the bound must collapse there
+            d = rng.standard_normal(n)
+            d[-1] = d[0]
+            S = np.eye(n) + 0.3 * rng.standard_normal((n, n)) / np.sqrt(n)
+            A = S @ np.diag(d) @ np.linalg.inv(S)
+    mu, beta = obs.eigenvector_bounds(A, C)
+    for lam, b in zip(mu, beta):
+        M = np.vstack([A - lam * np.eye(n), C.astype(complex)])
+        exact = np.linalg.svd(M, compute_uv=False)[-1]
+        assert b <= exact * (1 + 1e-10) + 1e-13
+
+
+def _by_eigenvalue(res):
+    w = res.eigenvalues
+    order = np.lexsort((np.round(w.imag, 6), np.round(w.real, 6)))
+    return res._replace(**{f: getattr(res, f)[order] for f in
+                           ("eigenvalues", "sigma_min", "unobservable", "test_points",
+                            "lower_bound") if getattr(res, f) is not None})
+
+
+@settings(max_examples=10, deadline=None)
+@given(seed=seeds, n_o=st.integers(41, 70), n_u=st.integers(0, 4), p=st.integers(1, 6))
+def test_screened_pbh_decides_like_the_full_test(seed, n_o, n_u, p):
+    rng = np.random.default_rng(seed)
+    fixed = stable_poles(rng, n_u, repeated=True, max_multiplicity=2) if n_u else []
+    A, C, _ = unobservable_system(seed, n_o, fixed, p)
+    fast = pbh(A, C)
+    with screen_off():
+        full = pbh(A, C)
+    # the same eigenvalues, compared in one order (a fully certified result skips the Schur form)
+    fast, full = _by_eigenvalue(fast), _by_eigenvalue(full)
+    assert relative_error(fast.eigenvalues, full.eigenvalues) < 1e-8
+    assert fast.lower_bound is not None and full.screened == 0
+    assert np.array_equal(fast.unobservable, full.unobservable)
+    assert relative_error(np.sort_complex(fast.modes), np.sort_complex(full.modes)) < 1e-8
+    if n_u:
+        assert relative_error(np.sort_complex(fast.modes), np.sort_complex(fixed)) < 1e-6
+    # certified values never exceed the singular value the full test computes
+    lb = fast.lower_bound
+    assert np.all(fast.sigma_min[lb] <= full.sigma_min[lb] * (1 + 1e-10) + 1e-13)
+    # a generic large system is mostly certified without its SVD
+    if n_u == 0:
+        assert fast.screened >= n_o // 2
+        c = observable(A, C)
+        assert c.holds and "by a certified lower bound" in c.detail
+
+
+def test_screened_pbh_finds_a_weakly_hidden_mode():
+    # n = 60 with one unstable mode seen by C only through a 1e-14 coupling:
+    # no certificate there, the SVD test decides (and reports it unobservable)
+    A, C, Q = unobservable_system(5, 59, [0.7], 3)
+    C = C + 1e-14 * Q[:, -1][None, :].repeat(3, 0)
+    res = pbh(A, C)
+    assert res.screened < 60
+    assert relative_error(res.modes, [0.7]) < 1e-8
+    c = detectable(A, C)
+    assert not c.holds and "[0.7] not stable" in c.detail
+
+
+def test_full_column_rank_output_certifies_every_mode():
+    # (A, I) on n = 50: sigma_min([A - lambda I; I]) >= 1 at every lambda
+    A, _, _, _, _ = random_system(11, 50, 1, 1)
+    res = pbh(A, np.eye(50))
+    assert res.screened == 50 and not res.unobservable.any()
+    assert np.all(res.sigma_min == 1.0)
+    assert relative_error(np.sort_complex(res.eigenvalues),
+                          np.sort_complex(np.linalg.eigvals(A))) < 1e-10
+    # a rank-deficient wide C goes through the per-eigenvalue test and finds the hidden modes
+    A, C, _ = unobservable_system(2, 48, [-1.0, 0.5], 55)
+    res = pbh(A, C)
+    assert relative_error(np.sort_complex(res.modes), [-1.0, 0.5]) < 1e-8

@@ -18,6 +18,17 @@ mode is unobservable when the smallest singular value of the pencil is below
 ``n · (n + p) · eps · ‖[A; C]‖₂`` (the factor n covers the backward error of
 the computed eigenvalue).
 
+Above ``SCREEN_MIN_N`` states the n SVDs of the test (O(n⁴) in all) are
+screened first: one eigendecomposition gives a certified lower bound on
+σ_min at every eigenvalue (:func:`eigenvector_bounds`), and an eigenvalue
+whose bound exceeds ``SCREEN_FACTOR`` times the tolerance is observable
+without its SVD.  Only close, defective or weakly observable eigenvalues are
+tested, so the decision is the SVD test's and a well-separated spectrum
+costs O(n³) (at n = 400 about 0.3 s instead of 40 s; benchmarks/RESULTS.md).
+When C has full column rank (p ≥ n, e.g. the Kalman noise input
+``G Q^½ = I`` in the dual test) σ_n(C) bounds every pencil from below and
+no SVD of a pencil is needed.
+
 *Decomposition*: :func:`observable_decomposition` gives an orthogonal Q with
 
     Qᵀ A Q = [[A_o, 0], [A_uo, A_u]],   C Q = [C_o, 0],
@@ -40,7 +51,7 @@ from typing import NamedTuple, Sequence
 import numpy as np
 import scipy.linalg as sla
 
-from symfdi._numerics import EPS, rank, rank_tol
+from symfdi._numerics import EPS, rank, rank_tol, real_schur
 from symfdi.analysis.conditions import Condition
 
 __all__ = [
@@ -130,7 +141,9 @@ class PBHResult(NamedTuple):
     (the smaller of the test at the value and at its cluster mean);
     ``unobservable``: boolean mask; ``tol``: the rank tolerance;
     ``test_points``: where the decisive test was made (the eigenvalue itself
-    or its cluster mean).
+    or its cluster mean); ``lower_bound``: where ``sigma_min`` is a certified
+    lower bound (:func:`eigenvector_bounds`, above ``SCREEN_FACTOR · tol``)
+    rather than a computed singular value.
     """
 
     eigenvalues: np.ndarray
@@ -138,6 +151,12 @@ class PBHResult(NamedTuple):
     unobservable: np.ndarray
     tol: float
     test_points: np.ndarray
+    lower_bound: np.ndarray | None = None
+
+    @property
+    def screened(self) -> int:
+        """How many eigenvalues were certified observable by the bound alone."""
+        return 0 if self.lower_bound is None else int(np.sum(self.lower_bound))
 
     @property
     def modes(self) -> np.ndarray:
@@ -159,34 +178,55 @@ def _clusters(w: np.ndarray, scale: float) -> list[np.ndarray]:
             i = parent[i]
         return i
 
-    for i in range(n):
-        for j in range(i + 1, n):
-            if abs(w[i] - w[j]) <= rad:
-                parent[find(i)] = find(j)
+    close = np.abs(w[:, None] - w[None, :]) <= rad
+    for i, j in zip(*np.nonzero(np.triu(close, 1))):
+        parent[find(int(i))] = find(int(j))
     groups: dict[int, list[int]] = {}
     for i in range(n):
         groups.setdefault(find(i), []).append(i)
     return [np.array(g) for g in groups.values()]
 
 
-def _schur(A: np.ndarray):
-    """Real Schur form ``A = Z T Zᵀ`` and the eigenvalue at each diagonal
-    position (a 2x2 block gives a conjugate pair, + imaginary part first)."""
-    T, Z = sla.schur(A, output="real")
+#: Orders above which :func:`pbh` screens the eigenvalues with certified lower
+#: bounds before running the SVD test (below it every test is an SVD: cheap).
+SCREEN_MIN_N = 40
+#: A mode is certified observable without an SVD when its lower bound exceeds
+#: the rank tolerance by this factor.
+SCREEN_FACTOR = 1e3
+
+
+def eigenvector_bounds(A: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues μ_j of A and lower bounds β_j ≤ σ_min([A − μ_j I; C]).
+
+    From one eigendecomposition ``A V = V diag(μ) + E`` (unit columns,
+    ``E`` the computed residual): for a unit w = V y with s = ‖y_{−j}‖,
+    ‖(A − μ_j I) w‖ ≥ a s − e with a = σ_min(V) g_j (g_j the distance to the
+    nearest other eigenvalue) and e = ‖E‖ / σ_min(V), and
+    ‖C w‖ ≥ b − c s with b = ‖C v_j‖, c = ‖V‖ (b + ‖C‖); the larger of the
+    two lower bounds is smallest at their crossing, so
+    β_j = (a b − c e) / (a + c).  The bound is weak (or negative) for close
+    or defective eigenvalues and ill-conditioned V; it only ever lets a
+    test be skipped, never decides that a mode is unobservable.  O(n³).
+    """
     n = A.shape[0]
-    w = np.empty(n, dtype=complex)
-    i = 0
-    while i < n:
-        if i + 1 < n and T[i + 1, i] != 0.0:
-            a, b, c, d = T[i, i], T[i, i + 1], T[i + 1, i], T[i + 1, i + 1]
-            re = (a + d) / 2
-            im = np.sqrt(max(-(b * c) - ((a - d) / 2) ** 2, 0.0))
-            w[i], w[i + 1] = complex(re, im), complex(re, -im)
-            i += 2
-        else:
-            w[i] = T[i, i]
-            i += 1
-    return T, Z, w
+    mu, V = np.linalg.eig(A)
+    sv = np.linalg.svd(V, compute_uv=False)
+    nV, sV = float(sv[0]), float(sv[-1])
+    if not sV > 0.0 or n < 2:
+        return mu, np.full(n, -np.inf)
+    E = A @ V - V * mu
+    # the rounding of E itself: |fl(A V − V Λ) − (A V − V Λ)| ≤ γ_n (|A||V| + |V||Λ|)
+    slack = 2.0 * n * EPS * np.sqrt(n) * (np.linalg.norm(A) + float(np.max(np.abs(mu))))
+    e = (float(np.linalg.norm(E)) + slack) / sV
+    D = np.abs(mu[:, None] - mu[None, :])
+    np.fill_diagonal(D, np.inf)
+    a = sV * D.min(axis=1)
+    b = np.linalg.norm(C @ V, axis=0) if C.size else np.zeros(n)
+    nC = float(np.linalg.norm(C)) if C.size else 0.0      # Frobenius ≥ ‖C‖₂: still a bound
+    c = nV * (b + nC)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        beta = (a * b - c * e) / (a + c)
+    return mu, np.where(np.isfinite(beta), beta, -np.inf)
 
 
 def _pbh(A, C, tol):
@@ -195,28 +235,73 @@ def _pbh(A, C, tol):
     C = _rows(C, n)
     if n == 0:
         e = np.zeros(0, dtype=complex)
-        return PBHResult(e, np.zeros(0), np.zeros(0, dtype=bool), 0.0, e), None, None
-    T, Z, w = _schur(A)
+        return (PBHResult(e, np.zeros(0), np.zeros(0, dtype=bool), 0.0, e,
+                          np.zeros(0, dtype=bool)), None, None)
     AC = np.vstack([A, C])
     scale = float(np.linalg.norm(AC, 2))
+    m = n + C.shape[0]
+    if n > SCREEN_MIN_N and C.shape[0] >= n:
+        # C of full column rank: σ_min([A − lambda I; C]) ≥ σ_n(C) at every lambda
+        s_C = float(np.linalg.svd(C, compute_uv=False)[n - 1])
+        t_hi = tol if tol is not None else n * m * EPS * (scale + float(np.max(np.abs(A).sum(1))))
+        # (the row-sum norm bounds every |lambda|)
+        if s_C > SCREEN_FACTOR * t_hi:
+            w = _sorted(np.linalg.eigvals(A))
+            return (PBHResult(w, np.full(n, s_C), np.zeros(n, dtype=bool), t_hi, w,
+                              np.ones(n, dtype=bool)), None, None)
+    norm_A = float(np.linalg.norm(A, 2))
+
+    def tol_hi(lam):
+        # an upper bound on the tolerance at lambda (‖[A − lambda I; C]‖₂ ≤ scale + |lambda|)
+        return tol if tol is not None else n * m * EPS * (scale + np.abs(lam))
+
+    def certified(w, lower):
+        """Per eigenvalue: the bound clears the tolerance at the eigenvalue and
+        at its cluster mean (where the test would also be made)."""
+        ok = np.zeros(w.size, dtype=bool)
+        for g in _clusters(w, norm_A):
+            mean = np.mean(w[g])
+            ok[g] = np.all(lower[g] - np.abs(w[g] - mean) > SCREEN_FACTOR * tol_hi(w[g]))
+        return ok
+
+    if n > SCREEN_MIN_N:
+        mu, beta = eigenvector_bounds(A, C)
+        if np.all(certified(mu, beta)):      # every mode certified: no Schur form needed
+            order = np.lexsort((mu.imag, mu.real))
+            mu, beta = mu[order], beta[order]
+            return (PBHResult(mu, beta, np.zeros(n, dtype=bool), float(np.max(tol_hi(mu))), mu,
+                              np.ones(n, dtype=bool)), None, None)
+    T, Z, w = real_schur(A)
     eye = np.eye(n)
     Cc = C.astype(complex)
 
-    rad = EPS ** (1.0 / 6.0) * max(1.0, float(np.linalg.norm(A, 2)))
+    rad = EPS ** (1.0 / 6.0) * max(1.0, norm_A)
+
+    def tol_at(sigma_max):
+        # n · rank_tol([A − lambda I; C], scale=‖[A; C]‖) from the pencil's largest singular value
+        return tol if tol is not None else n * m * EPS * max(sigma_max, scale)
 
     def test(lam):
         """Smallest singular value of [A − lambda I; C] near ``lam``: the
         test at the computed eigenvalue, refined by up to two Rayleigh
         quotients lambda ← vᴴ A v of the right singular vector (a computed
         eigenvalue that is ill-conditioned can be off by more than the
-        tolerance; at an unobservable mode v is its eigenvector)."""
-        best = None
+        tolerance; at an unobservable mode v is its eigenvector).  The
+        refinement stays within ``rad`` of the eigenvalue and σ_min is
+        1-Lipschitz in lambda, so it is skipped when σ_min exceeds
+        ``rad + 2 t``: it could not change the decision."""
+        M = np.vstack([A - lam * eye, Cc]) if lam.imag else np.vstack([A - lam.real * eye, C])
+        sv = np.linalg.svd(M, compute_uv=False)
+        t = tol_at(float(sv[0]))
+        best = (float(sv[-1]), t, lam)
+        if sv[-1] <= t or sv[-1] > rad + 2.0 * t:
+            return best
         lam0 = lam
         for _ in range(3):
             M = np.vstack([A - lam * eye, Cc])
             _, sv, Vh = np.linalg.svd(M, full_matrices=False)
-            t = tol if tol is not None else n * rank_tol(M, scale=scale)
-            if best is None or sv[-1] / t < best[0] / best[1]:
+            t = tol_at(float(sv[0]))
+            if sv[-1] / t < best[0] / best[1]:
                 best = (float(sv[-1]), t, lam)
             if sv[-1] <= t:
                 break
@@ -227,9 +312,17 @@ def _pbh(A, C, tol):
             lam = lam2
         return best
 
+    # certified lower bounds (large n): σ_min(M(w_i)) ≥ β_j − |w_i − μ_j|
+    if n > SCREEN_MIN_N:
+        near = np.argmin(np.abs(w[:, None] - mu[None, :]), axis=1)
+        lower = beta[near] - np.abs(w - mu[near])
+    else:
+        lower = np.full(n, -np.inf)
+
     smin = np.empty(n)
     points = w.copy()
     bad = np.zeros(n, dtype=bool)
+    bound = np.zeros(n, dtype=bool)
     tol_used = 0.0
     cache: dict[complex, tuple[float, float, complex]] = {}
 
@@ -241,10 +334,15 @@ def _pbh(A, C, tol):
         sv, t, at = cache[key]
         return sv, t, (at if lam.imag >= 0 else np.conj(at))
 
-    for g in _clusters(w, float(np.linalg.norm(A, 2))):
+    for g in _clusters(w, norm_A):
         mean = complex(np.mean(w[g]))
         if abs(mean.imag) <= EPS * max(1.0, abs(mean)):
             mean = complex(mean.real, 0.0)
+        reach = lower[g] - np.abs(w[g] - mean)      # also covers the cluster mean
+        if np.all(reach > SCREEN_FACTOR * tol_hi(w[g])):
+            smin[g], bound[g] = lower[g], True
+            tol_used = max(tol_used, float(np.max(tol_hi(w[g]))))
+            continue
         s_mean, t_mean, at_mean = cached(mean) if g.size > 1 else (np.inf, 1.0, mean)
         for i in g:
             s_i, t_i, at_i = cached(w[i])
@@ -255,7 +353,8 @@ def _pbh(A, C, tol):
             else:
                 smin[i], bad[i] = s_i, s_i <= t_i
                 points[i] = at_i if bad[i] else w[i]
-    return PBHResult(w, smin, bad, tol if tol is not None else tol_used, points), T, Z
+    return (PBHResult(w, smin, bad, tol if tol is not None else tol_used, points, bound),
+            T, Z)
 
 
 def pbh(A, C, *, tol: float | None = None) -> PBHResult:
@@ -440,7 +539,11 @@ def observable(A, C, *, names: Sequence[str] = ("A", "C"), name: str | None = No
     n = res.eigenvalues.size
     modes = res.modes
     smin = float(np.min(res.sigma_min)) if n else np.inf
-    if modes.size == 0:
+    if modes.size == 0 and res.screened:
+        detail = (f"all {n} modes observable (PBH: min over eigenvalues of "
+                  f"sigma_min[{names[0]} - lambda I; {names[1]}] >= {smin:.3g} > tol "
+                  f"{res.tol:.2g}; {res.screened} of {n} by a certified lower bound)")
+    elif modes.size == 0:
         detail = (f"all {n} modes observable (PBH: min over eigenvalues of "
                   f"sigma_min[{names[0]} - lambda I; {names[1]}] = {smin:.3g} > tol {res.tol:.2g})")
     else:
