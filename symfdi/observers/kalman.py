@@ -43,7 +43,7 @@ from typing import Any, Mapping
 import numpy as np
 import scipy.linalg as sla
 
-from symfdi._numerics import EPS, freeze
+from symfdi._numerics import EPS, freeze, real_schur
 from symfdi.analysis.conditions import Condition, require
 from symfdi.analysis.observability import (detectable, fmt_list, is_stable,
                                            no_uncontrollable_boundary_modes, positive_definite,
@@ -118,7 +118,8 @@ def conditions(plant: LinearModel, options: Mapping[str, Any]) -> tuple[Conditio
 # ---------------------------------------------------------------------------
 # steady-state design
 def _riccati_numbers(A, C, W, R, P, L, discrete):
-    """Relative residual and a first-order condition estimate of the ARE.
+    """Relative residual and a first-order condition estimate of the ARE,
+    and the observer poles eig(A − L C).
 
     residual: ``‖Res(P)‖_F / Σ ‖term‖_F`` over the terms of the equation.
     condition: ``‖Ω⁻¹‖ · Σ ‖data term‖_F / ‖P‖_F`` with Ω the Lyapunov (Stein)
@@ -128,24 +129,31 @@ def _riccati_numbers(A, C, W, R, P, L, discrete):
     1990: perturbations of size δ in the data move P by about κ δ relative).
     """
     Ac = A - L @ C
+    n = A.shape[0]
     if discrete:
         S = C @ P @ C.T + R
         APC = A @ P @ C.T
         terms = [A @ P @ A.T, P, APC @ np.linalg.solve(S, APC.T), W]
         res = terms[0] - terms[1] - terms[2] + terms[3]
-        X = sla.solve_discrete_lyapunov(Ac, np.eye(A.shape[0]))
+        X = sla.solve_discrete_lyapunov(Ac, np.eye(n))
+        poles = np.linalg.eigvals(Ac)
     else:
         PC = P @ C.T
         terms = [A @ P, P @ A.T, PC @ np.linalg.solve(R, PC.T), W]
         res = terms[0] + terms[1] - terms[2] + terms[3]
-        X = sla.solve_continuous_lyapunov(Ac, -np.eye(A.shape[0]))
+        # one real Schur form A_c = U T Uᵀ gives the observer poles and the
+        # Lyapunov solve (Bartels–Stewart: T Y + Y Tᵀ = −I, X = U Y Uᵀ)
+        T, U, poles = real_schur(Ac)
+        Y, scale, info = sla.lapack.dtrsyl(T, T, -np.eye(n), trana="N", tranb="T", isgn=1)
+        X = U @ (Y / scale) @ U.T if info >= 0 and scale > 0 else \
+            sla.solve_continuous_lyapunov(Ac, -np.eye(n))
     tot = sum(np.linalg.norm(t) for t in terms)
     rel = float(np.linalg.norm(res) / tot) if tot > 0 else 0.0
     nP = float(np.linalg.norm(P))
     data = [np.linalg.norm(W), np.linalg.norm(terms[0]) + np.linalg.norm(terms[1]),
             np.linalg.norm(terms[2])]
     cond = float(np.linalg.norm(X, 2) * sum(data) / nP) if nP > 0 else None
-    return rel, cond
+    return rel, cond, poles
 
 
 def design(plant: LinearModel, name: str, options: Mapping[str, Any]) -> Design:
@@ -185,8 +193,7 @@ def design(plant: LinearModel, name: str, options: Mapping[str, Any]) -> Design:
     else:
         K = None
         L = np.linalg.solve(R, C @ P).T          # P Cᵀ R⁻¹
-    poles = np.linalg.eigvals(A - L @ C)
-    rel, cond = _riccati_numbers(A, C, W, R, P, L, discrete)
+    rel, cond, poles = _riccati_numbers(A, C, W, R, P, L, discrete)
     w_P = np.linalg.eigvalsh(P) if P.size else np.zeros(0)
     stable = bool(np.all(is_stable(poles, discrete)))
     psd = bool(w_P.size == 0 or w_P[0] >= -1e3 * EPS * max(1.0, abs(w_P[-1])))
