@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from symfdi._numerics import relative_error
-from symfdi.errors import ConditionError, SpecError
+from symfdi.errors import ConditionError, SolverError, SpecError
 from symfdi.models.linear import LinearModel
 from symfdi.observers import smo_utkin as ut
 from tests.strategies import dc_motor_matrices, random_system, rk4, seeds, stable_poles
@@ -24,8 +24,16 @@ def test_identities_random_systems(seed, n, data):
     A, B, C, _, _ = random_system(seed, n, 1, p)
     rng = np.random.default_rng(seed)
     poles = stable_poles(rng, n - p)
-    d = ut.design(LinearModel.from_matrices(A, B, C), "ut",
-                  {"poles": [[w.real, w.imag] for w in poles], "M": 2.0})
+    try:
+        d = ut.design(LinearModel.from_matrices(A, B, C), "ut",
+                      {"poles": [[w.real, w.imag] for w in poles], "M": 2.0})
+    except SolverError as exc:
+        # refused only as an ill-conditioned placement (e.g. seed 1760, n = 7, p = 1:
+        # error 2.4e-5 at kappa 8e6), never silently exported
+        data = exc.failed[0].data
+        assert "pole placement accurate" in str(exc)
+        assert data["pole_error"] > 1e-6 and data["kappa"] > 1e5
+        return
     T, L, M = d.matrices["T"], d.matrices["L"], d.matrices["M"]
     Ti = np.linalg.inv(T)
     k = n - p
