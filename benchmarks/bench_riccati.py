@@ -20,7 +20,6 @@ import scipy.linalg as sla
 from benchmarks._common import Section, best_time, fmt, riccati_problem, table
 
 NS = (10, 50, 100, 200, 400)
-DESIGN_MAX_N = 50    # kalman.design's existence checks cost O(n⁴) (one SVD per mode)
 
 
 def residual(A, C, W, R, P, discrete):
@@ -114,10 +113,7 @@ def run(deadline: float | None = None) -> Section:
                 row["slycot"] = {"time": t, "residual": residual(A, C, W, R, X, discrete)}
             except Exception as exc:   # noqa: BLE001
                 row["slycot"] = {"error": f"{type(exc).__name__}: {exc}"}
-            if n > DESIGN_MAX_N:
-                row["symfdi kalman.design"] = {
-                    "error": f"not run: existence checks O(n⁴) (see the n = {DESIGN_MAX_N} row)"}
-            elif deadline is not None and time.perf_counter() > deadline:
+            if deadline is not None and time.perf_counter() > deadline:
                 row["symfdi kalman.design"] = {"error": "not run: time budget"}
             else:
                 row["symfdi kalman.design"] = _design_row(A, C, W, R, discrete, rep)
@@ -140,8 +136,15 @@ def run(deadline: float | None = None) -> Section:
                          fmt(d.get("condition"), ".2e")])
     worst_scipy = max(r["scipy"]["residual"] for r in out)
     worst_sly = max(r["slycot"].get("residual", np.nan) for r in out)
-    design_ratio = [r["symfdi kalman.design"]["time"] / r["scipy"]["time"] for r in out
-                    if "time" in r["symfdi kalman.design"]]
+    design_ratio = [(r["equation"], r["n"], r["symfdi kalman.design"]["time"] / r["scipy"]["time"])
+                    for r in out if "time" in r["symfdi kalman.design"]]
+    reported = [r for r in out if "time" in r["symfdi kalman.design"]
+                and r["symfdi kalman.design"].get("reported_residual") is not None
+                and r["symfdi kalman.design"].get("condition") is not None]
+    sec.data["design_ratio"] = design_ratio
+    sec.data["design_reported"] = (len(reported), len(out))
+    sec.data["worst_design_residual"] = max(
+        (r["symfdi kalman.design"]["residual"] for r in reported), default=None)
     sec.text = "\n".join([
         "Observer Riccati equations of a random plant (A random/√n, for the DARE scaled to "
         "spectral radius 0.95; p = n/4 outputs; W = I, R = I), solved in the dual form. "
@@ -156,9 +159,16 @@ def run(deadline: float | None = None) -> Section:
         f"- worst scipy residual {worst_scipy:.1e} "
         f"({'≤' if worst_scipy <= 1e-12 else '>'} 1e-12), worst slycot {worst_sly:.1e}; one "
         "Newton step brings every residual to ~1e-14 for a fraction of the solve time.",
-        f"- symfdi's design / scipy's solve time: "
-        + ", ".join(f"{x:.2f}" for x in design_ratio)
-        + " (the design adds the condition checks and one Lyapunov solve for the "
-          "condition estimate).",
+        "- symfdi's whole design / scipy's solve alone: "
+        + ", ".join(f"{e} n = {n}: {x:.2f}" for e, n, x in design_ratio) + ". "
+        "The solve inside the design is scipy's; the design adds the existence checks (two "
+        "PBH tests: each one eigendecomposition with certified bounds, "
+        "`symfdi.analysis.observability.eigenvector_bounds`, plus an SVD only for modes the "
+        "bound leaves open) and the report (residual; condition estimate from one Schur form "
+        "of A − L C and one Sylvester solve, CARE, or one Stein solve, DARE). These are "
+        "O(n³) with a smaller constant than the QZ of scipy's 2n × 2n pencil, so the ratio "
+        "falls towards 1 as n grows; at small n it is the fixed Python cost of the checks "
+        "(a few ms).",
+        f"- reported residual and condition estimate: {len(reported)} of {len(out)} designs.",
     ])
     return sec

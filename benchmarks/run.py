@@ -23,6 +23,7 @@ optional parts when the deadline (``TOTAL_BUDGET_S``) comes near.
 from __future__ import annotations
 
 import json
+import os
 import sys
 import time
 import traceback
@@ -65,32 +66,75 @@ def _section(name: str, start: float, lmi_rows):
     raise ValueError(name)
 
 
-def _summary(sections: dict[str, Section]) -> str:
+def _mark(ok) -> str:
+    return "✅" if ok else "❌"
+
+
+def _summary(sections: dict[str, Section], total: float | None = None) -> str:
+    """One row per target of the performance issue: met (✅) or not (❌), with the
+    measured number; a section that was not run gives no row."""
     rows = []
     pl = sections.get("placement")
     if pl and pl.data.get("observer_problem"):
         for what, ok in pl.data.get("criteria", []):
-            rows.append(["placement", what, "✅" if ok else "❌"])
+            rows.append(["1 placement", what, _mark(ok)])
     cli = sections.get("cli")
     if cli and cli.data.get("latency"):
         for d in cli.data["latency"]:
             tgt = 1.5 if d["n"] == 10 else 0.5
-            rows.append(["CLI", f"symfdi / scipy script at n = {d['n']}: {d['ratio']:.2f} "
-                         f"(target ≤ {tgt})", "✅" if d["ratio"] <= tgt and d["rc"] == 0 else "❌"])
+            rows.append(["2 CLI", f"symfdi / scipy script at n = {d['n']}: {d['ratio']:.2f} "
+                         f"(target ≤ {tgt})", _mark(d["ratio"] <= tgt and d["rc"] == 0)])
     ric = sections.get("riccati")
     if ric and ric.data.get("rows"):
         worst = max(r["scipy"]["residual"] for r in ric.data["rows"])
-        rows.append(["Riccati", f"worst scipy relative residual {worst:.1e} (target ≤ 1e-12)",
-                     "✅" if worst <= 1e-12 else "❌"])
+        rows.append(["3 Riccati", f"worst scipy relative residual {worst:.1e} (target ≤ 1e-12)",
+                     _mark(worst <= 1e-12)])
+        wd = ric.data.get("worst_design_residual")
+        if wd is not None:
+            rows.append(["3 Riccati", f"worst kalman.design relative residual {wd:.1e} "
+                         "(target ≤ 1e-12)", _mark(wd <= 1e-12)])
+        got, of = ric.data.get("design_reported", (0, 0))
+        rows.append(["3 Riccati", f"residual and condition estimate reported: {got} of {of} "
+                     "designs (n = 10 … 400)", _mark(of and got == of)])
+        ratios = ric.data.get("design_ratio", [])
+        if ratios:
+            lo, hi = min(x for *_, x in ratios), max(x for *_, x in ratios)
+            big = [x for _, n, x in ratios if n == max(m for _, m, _ in ratios)]
+            rows.append(["3 Riccati", f"kalman.design (checks + report) / scipy solve: "
+                         f"{lo:.2f} … {hi:.2f}, {max(big):.2f} at the largest n (target ≤ 1; "
+                         "gap explained in §3)", _mark(hi <= 1.0)])
+    lmi = sections.get("lmi")
+    if lmi and lmi.data.get("rows"):
+        res = lmi.data["rows"]
+        done = [r for r in res if "time" in r]
+        ok = [r for r in done if not r["error"]]
+        skipped = [r for r in res if "skipped" in r]
+        rows.append(["4 LMI", f"{len(res)} (n, kind, solver) points n = 5 … 60: {len(ok)} solved "
+                     f"and checked, {len(done) - len(ok)} refused (SCS inaccurate), "
+                     f"{len(skipped)} not run (predicted over the cap, §4)",
+                     _mark(not skipped)])
+        big = [r for r in done if r["time"] > 1.0]
+        dom = [r for r in big if r["compile"] + r["build_and_checks"] > r["solver_time"]]
+        rows.append(["4 LMI", f"canonicalization + building dominate {len(dom)} of {len(big)} "
+                     "designs over 1 s (a re-solved cached problem: 1–2 ms)", _mark(not dom)])
     mc = sections.get("montecarlo")
     if mc and mc.data.get("rates"):
         r = mc.data["rates"]
         x = r["jax"] / r["numpy"]
-        rows.append(["Monte-Carlo", f"JAX / numpy loop at 1000 × 1000: {x:.0f}× (target ≥ 20×)",
-                     "✅" if x >= 20 else "❌"])
+        rows.append(["5 Monte-Carlo", f"JAX / numpy loop at 1000 × 1000: {x:.0f}× "
+                     "(target ≥ 20×)", _mark(x >= 20)])
+    sc = sections.get("scaling")
+    if sc and sc.data.get("times"):
+        slopes = sc.data.get("slopes", {})
+        missing = sc.data.get("missing", [])
+        rows.append(["6 scaling", f"{len(slopes)} kinds with a log–log slope, plotted "
+                     f"(missing: {', '.join(missing) or 'none'})", _mark(not missing)])
+    if total is not None:
+        rows.append(["run", f"whole run {total:.0f} s on {os.cpu_count()} cores "
+                     "(target < 900 s)", _mark(total < 900)])
     if not rows:
         return ""
-    return table(["section", "criterion", "met"], rows)
+    return table(["target", "criterion", "met"], rows)
 
 
 def main(argv=None) -> int:
@@ -132,7 +176,7 @@ def write(sections, info, total, names):
           "its load; the ratios are what the targets are about.", "",
           "## Machine", "",
           table(["", ""], [[k, v] for k, v in info.items()]), ""]
-    summ = _summary(sections)
+    summ = _summary(sections, total if len(names) == len(ORDER) else None)
     if summ:
         md += ["## Summary", "", summ, ""]
     for name in sorted(names, key=NUMBER.get):
