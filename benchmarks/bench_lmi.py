@@ -20,11 +20,11 @@ import numpy as np
 from benchmarks._common import Section, fmt, loglog_slope, table
 
 NS = (5, 10, 20, 30, 40, 60)
-CAP_S = 60.0      # a (kind, solver) predicted slower than this at the next n is not run
+CAP_S = 120.0     # a (kind, solver) predicted slower than this at the next n is not run
 KINDS = (("smo-walcott-zak", {"kind": "smo-walcott-zak", "speedup": 1}),
          ("smo-tan-edwards", {"kind": "smo-tan-edwards"}))
 SOLVERS = ("CLARABEL", "SCS")
-SCS_TIME_LIMIT_S = 20.0   # SCS's own time limit (default max_iters = 100 000 can take minutes)
+SCS_TIME_LIMIT_S = 60.0   # SCS's own time limit (default max_iters = 100 000 can take minutes)
 
 
 def plant(n: int, seed: int = 0):

@@ -84,13 +84,33 @@ def _symfdi(A, C, discrete):
     return kalman.design(plant, "kf", {"kind": "kalman"})
 
 
-def _design_row(A, C, W, R, discrete, rep):
-    try:
-        t, d = best_time(lambda: _symfdi(A, C, discrete), repeat=rep, budget=5.0)
-    except Exception as exc:   # noqa: BLE001
-        return {"error": f"{type(exc).__name__}: {exc}"[:200]}
-    return {"time": t,
-            "residual": residual(A, C, W, R, np.asarray(d.matrices["P"]), discrete),
+def _timing(rep: int) -> dict:
+    """best_time arguments: up to ``rep`` calls within 5 s, at least two (n ≥ 200: one
+    call takes seconds, two keep a single disturbed call from deciding the ratio)."""
+    return {"repeat": rep, "budget": 5.0, "min_repeat": min(rep, 2)}
+
+
+def _interleaved(fa, fb, rep: int, budget: float = 10.0):
+    """Best times of ``fa`` and ``fb`` called alternately (a, b, a, b, ...), up to
+    ``rep`` pairs within ``budget`` seconds, at least two: a load change on the
+    machine then hits both, not only the one measured during it.  Returns
+    ``(t_a, result_a, t_b, result_b)``."""
+    ta = tb = np.inf
+    ra = rb = None
+    spent, k = 0.0, 0
+    while k < rep and (k < min(rep, 2) or spent < budget):
+        t0 = time.perf_counter()
+        ra = fa()
+        t1 = time.perf_counter()
+        rb = fb()
+        t2 = time.perf_counter()
+        ta, tb = min(ta, t1 - t0), min(tb, t2 - t1)
+        spent, k = spent + t2 - t0, k + 1
+    return ta, ra, tb, rb
+
+
+def _design_numbers(A, C, W, R, discrete, d) -> dict:
+    return {"residual": residual(A, C, W, R, np.asarray(d.matrices["P"]), discrete),
             "reported_residual": d.report.get("riccati_residual"),
             "condition": d.report.get("riccati_condition")}
 
@@ -101,22 +121,29 @@ def run(deadline: float | None = None) -> Section:
     for discrete in (False, True):
         for n in NS:
             A, C, W, R = riccati_problem(n, discrete=discrete)
-            rep = 3 if n <= 100 else 1
+            rep = 20 if n <= 10 else 5 if n <= 100 else 2
             row = {"n": n, "equation": "DARE" if discrete else "CARE"}
-            t, P = best_time(lambda: _scipy(A, C, W, R, discrete), repeat=rep, budget=5.0)
+            late = deadline is not None and time.perf_counter() > deadline
+            try:
+                if late:
+                    raise TimeoutError("not run: time budget")
+                t, P, td, d = _interleaved(lambda: _scipy(A, C, W, R, discrete),
+                                           lambda: _symfdi(A, C, discrete), rep)
+                row["symfdi kalman.design"] = {"time": td,
+                                               **_design_numbers(A, C, W, R, discrete, d)}
+            except Exception as exc:   # noqa: BLE001 - a failed design is a result here
+                row["symfdi kalman.design"] = {
+                    "error": str(exc) if late else f"{type(exc).__name__}: {exc}"[:200]}
+                t, P = best_time(lambda: _scipy(A, C, W, R, discrete), **_timing(rep))
             row["scipy"] = {"time": t, "residual": residual(A, C, W, R, P, discrete)}
             tn, P2 = best_time(lambda: newton_correction(A, C, W, R, P, discrete), repeat=rep,
                                budget=3.0)
             row["scipy+newton"] = {"time": t + tn, "residual": residual(A, C, W, R, P2, discrete)}
             try:
-                t, X = best_time(lambda: _slycot(A, C, W, R, discrete), repeat=rep, budget=5.0)
+                t, X = best_time(lambda: _slycot(A, C, W, R, discrete), **_timing(rep))
                 row["slycot"] = {"time": t, "residual": residual(A, C, W, R, X, discrete)}
             except Exception as exc:   # noqa: BLE001
                 row["slycot"] = {"error": f"{type(exc).__name__}: {exc}"}
-            if deadline is not None and time.perf_counter() > deadline:
-                row["symfdi kalman.design"] = {"error": "not run: time budget"}
-            else:
-                row["symfdi kalman.design"] = _design_row(A, C, W, R, discrete, rep)
             out.append(row)
             print(f"  {row['equation']} n={n}: scipy {row['scipy']['time']:.3g}s "
                   f"res {row['scipy']['residual']:.1e}", flush=True)
@@ -152,7 +179,9 @@ def run(deadline: float | None = None) -> Section:
         "`scipy+newton` is scipy followed by one Newton correction (one Lyapunov/Stein "
         "solve, `benchmarks/bench_riccati.newton_correction`); `symfdi kalman.design` is "
         "the whole Kalman design (scipy + checks of the existence conditions + the "
-        "residual and a condition estimate in the design report).",
+        "residual and a condition estimate in the design report); scipy and the design are "
+        "called alternately and each gets its best time (up to 20 pairs at n = 10, 5 up to "
+        "n = 100, 2 above), so a change of load hits both.",
         "",
         table(hdr, rows),
         "",
@@ -160,7 +189,10 @@ def run(deadline: float | None = None) -> Section:
         f"({'≤' if worst_scipy <= 1e-12 else '>'} 1e-12), worst slycot {worst_sly:.1e}; one "
         "Newton step brings every residual to ~1e-14 for a fraction of the solve time.",
         "- symfdi's whole design / scipy's solve alone: "
-        + ", ".join(f"{e} n = {n}: {x:.2f}" for e, n, x in design_ratio) + ". "
+        + ", ".join(f"{e} n = {n}: {x:.2f}" for e, n, x in design_ratio) + "; the "
+        "design's extra time: " + ", ".join(
+            f"{r['equation']} n = {r['n']}: {r['symfdi kalman.design']['time'] - r['scipy']['time']:.3g} s"
+            for r in out if "time" in r["symfdi kalman.design"]) + ". "
         "The solve inside the design is scipy's; the design adds the existence checks (two "
         "PBH tests: each one eigendecomposition with certified bounds, "
         "`symfdi.analysis.observability.eigenvector_bounds`, plus an SVD only for modes the "
