@@ -16,7 +16,7 @@ import numpy as np
 
 from benchmarks._common import Section, best_time, fmt, loglog_slope, table
 
-NS = (5, 10, 20, 40, 80)
+NS = (5, 10, 20, 40, 80, 160, 320)
 OPTIONS = {
     "luenberger": {"kind": "luenberger", "speedup": 2},
     "kalman": {"kind": "kalman"},

@@ -223,11 +223,18 @@ def test_eigenvector_bounds_are_lower_bounds(seed, n, p, kind):
             d[-1] = d[0]
             S = np.eye(n) + 0.3 * rng.standard_normal((n, n)) / np.sqrt(n)
             A = S @ np.diag(d) @ np.linalg.inv(S)
-    mu, beta = obs.eigenvector_bounds(A, C)
-    for lam, b in zip(mu, beta):
+    mu, beta, away = obs.eigenvector_bounds(A, C)
+
+    def exact(lam):
         M = np.vstack([A - lam * np.eye(n), C.astype(complex)])
-        exact = np.linalg.svd(M, compute_uv=False)[-1]
-        assert b <= exact * (1 + 1e-10) + 1e-13
+        return np.linalg.svd(M, compute_uv=False)[-1]
+
+    for lam, b in zip(mu, beta):
+        assert b <= exact(lam) * (1 + 1e-10) + 1e-13
+    # and at points between the eigenvalues (cluster means)
+    pts = (mu[:-1] + mu[1:]) / 2 + 1e-3 * rng.standard_normal(n - 1)
+    for lam, b in zip(pts, away(pts)):
+        assert b <= exact(lam) * (1 + 1e-10) + 1e-13
 
 
 def _by_eigenvalue(res):

@@ -195,38 +195,53 @@ SCREEN_MIN_N = 40
 SCREEN_FACTOR = 1e3
 
 
-def eigenvector_bounds(A: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Eigenvalues μ_j of A and lower bounds β_j ≤ σ_min([A − μ_j I; C]).
+def eigenvector_bounds(A: np.ndarray, C: np.ndarray):
+    """Eigenvalues μ_j of A, lower bounds β_j ≤ σ_min([A − μ_j I; C]), and a
+    function giving lower bounds at any other points.
 
     From one eigendecomposition ``A V = V diag(μ) + E`` (unit columns,
     ``E`` the computed residual): for a unit w = V y with s = ‖y_{−j}‖,
     ‖(A − μ_j I) w‖ ≥ a s − e with a = σ_min(V) g_j (g_j the distance to the
     nearest other eigenvalue) and e = ‖E‖ / σ_min(V), and
-    ‖C w‖ ≥ b − c s with b = ‖C v_j‖, c = ‖V‖ (b + ‖C‖); the larger of the
+    ‖C w‖ ≥ b − c s with b = ‖C v_j‖, c = ‖V‖ b + ‖C V‖ (|y_j| ≥ 1 − ‖V‖ s
+    and ‖C V_{−j} y_{−j}‖ ≤ ‖C V‖ s); the larger of the
     two lower bounds is smallest at their crossing, so
     β_j = (a b − c e) / (a + c).  The bound is weak (or negative) for close
     or defective eigenvalues and ill-conditioned V; it only ever lets a
     test be skipped, never decides that a mode is unobservable.  O(n³).
+
+    At a point λ that is not an eigenvalue (a cluster mean), ``away(λ)``
+    bounds σ_min([A − λ I; C]) ≥ σ_min(A − λ I) ≥ (σ_min(V) d(λ) − ‖E‖) / ‖V‖
+    with d(λ) the distance to the nearest μ_k (A − λ I = (V (Λ − λ I) + E) V⁻¹;
+    a Bauer–Fike argument), and by β_j − |λ − μ_j| (σ_min is 1-Lipschitz in λ).
     """
     n = A.shape[0]
     mu, V = np.linalg.eig(A)
     sv = np.linalg.svd(V, compute_uv=False)
     nV, sV = float(sv[0]), float(sv[-1])
     if not sV > 0.0 or n < 2:
-        return mu, np.full(n, -np.inf)
+        return mu, np.full(n, -np.inf), lambda lam: np.full(np.shape(lam), -np.inf)
     E = A @ V - V * mu
     # the rounding of E itself: |fl(A V − V Λ) − (A V − V Λ)| ≤ γ_n (|A||V| + |V||Λ|)
     slack = 2.0 * n * EPS * np.sqrt(n) * (np.linalg.norm(A) + float(np.max(np.abs(mu))))
-    e = (float(np.linalg.norm(E)) + slack) / sV
+    nE = float(np.linalg.norm(E)) + slack
+    e = nE / sV
     D = np.abs(mu[:, None] - mu[None, :])
     np.fill_diagonal(D, np.inf)
     a = sV * D.min(axis=1)
-    b = np.linalg.norm(C @ V, axis=0) if C.size else np.zeros(n)
-    nC = float(np.linalg.norm(C)) if C.size else 0.0      # Frobenius ≥ ‖C‖₂: still a bound
-    c = nV * (b + nC)
+    CV = C @ V
+    b = np.linalg.norm(CV, axis=0) if C.size else np.zeros(n)
+    nCV = float(np.linalg.svd(CV, compute_uv=False)[0]) if C.size else 0.0
+    c = nV * b + nCV
     with np.errstate(invalid="ignore", divide="ignore"):
         beta = (a * b - c * e) / (a + c)
-    return mu, np.where(np.isfinite(beta), beta, -np.inf)
+    beta = np.where(np.isfinite(beta), beta, -np.inf)
+
+    def away(lam):
+        dist = np.abs(np.atleast_1d(lam)[:, None] - mu[None, :])
+        return np.maximum((sV * dist.min(axis=1) - nE) / nV, np.max(beta[None, :] - dist, axis=1))
+
+    return mu, beta, away
 
 
 def _pbh(A, C, tol):
@@ -255,18 +270,21 @@ def _pbh(A, C, tol):
         # an upper bound on the tolerance at lambda (‖[A − lambda I; C]‖₂ ≤ scale + |lambda|)
         return tol if tol is not None else n * m * EPS * (scale + np.abs(lam))
 
-    def certified(w, lower):
-        """Per eigenvalue: the bound clears the tolerance at the eigenvalue and
-        at its cluster mean (where the test would also be made)."""
+    def certified(w, lower, clusters):
+        """Per cluster: the bound clears the tolerance at every member and at
+        the cluster mean (where the SVD test would also be made)."""
         ok = np.zeros(w.size, dtype=bool)
-        for g in _clusters(w, norm_A):
-            mean = np.mean(w[g])
-            ok[g] = np.all(lower[g] - np.abs(w[g] - mean) > SCREEN_FACTOR * tol_hi(w[g]))
+        for g in clusters:
+            fine = np.all(lower[g] > SCREEN_FACTOR * tol_hi(w[g]))
+            if fine and g.size > 1:
+                mean = np.mean(w[g])
+                fine = bool(away(mean)[0] > SCREEN_FACTOR * tol_hi(mean))
+            ok[g] = fine
         return ok
 
     if n > SCREEN_MIN_N:
-        mu, beta = eigenvector_bounds(A, C)
-        if np.all(certified(mu, beta)):      # every mode certified: no Schur form needed
+        mu, beta, away = eigenvector_bounds(A, C)
+        if np.all(certified(mu, beta, _clusters(mu, norm_A))):   # no Schur form needed
             order = np.lexsort((mu.imag, mu.real))
             mu, beta = mu[order], beta[order]
             return (PBHResult(mu, beta, np.zeros(n, dtype=bool), float(np.max(tol_hi(mu))), mu,
@@ -312,10 +330,9 @@ def _pbh(A, C, tol):
             lam = lam2
         return best
 
-    # certified lower bounds (large n): σ_min(M(w_i)) ≥ β_j − |w_i − μ_j|
+    # certified lower bounds at the Schur form's eigenvalues (large n)
     if n > SCREEN_MIN_N:
-        near = np.argmin(np.abs(w[:, None] - mu[None, :]), axis=1)
-        lower = beta[near] - np.abs(w - mu[near])
+        lower = away(w)
     else:
         lower = np.full(n, -np.inf)
 
@@ -334,12 +351,13 @@ def _pbh(A, C, tol):
         sv, t, at = cache[key]
         return sv, t, (at if lam.imag >= 0 else np.conj(at))
 
-    for g in _clusters(w, norm_A):
+    clusters = _clusters(w, norm_A)
+    sure = certified(w, lower, clusters) if n > SCREEN_MIN_N else np.zeros(n, dtype=bool)
+    for g in clusters:
         mean = complex(np.mean(w[g]))
         if abs(mean.imag) <= EPS * max(1.0, abs(mean)):
             mean = complex(mean.real, 0.0)
-        reach = lower[g] - np.abs(w[g] - mean)      # also covers the cluster mean
-        if np.all(reach > SCREEN_FACTOR * tol_hi(w[g])):
+        if sure[g[0]]:
             smin[g], bound[g] = lower[g], True
             tol_used = max(tol_used, float(np.max(tol_hi(w[g]))))
             continue
