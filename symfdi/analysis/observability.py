@@ -24,7 +24,7 @@ screened first: one eigendecomposition gives a certified lower bound on
 whose bound exceeds ``SCREEN_FACTOR`` times the tolerance is observable
 without its SVD.  Only close, defective or weakly observable eigenvalues are
 tested, so the decision is the SVD test's and a well-separated spectrum
-costs O(n³) (at n = 400 about 0.3 s instead of 40 s; benchmarks/RESULTS.md).
+costs O(n³) (detectability at n = 400: 0.29 s, against 15 s with one SVD per mode).
 When C has full column rank (p ≥ n, e.g. the Kalman noise input
 ``G Q^½ = I`` in the dual test) σ_n(C) bounds every pencil from below and
 no SVD of a pencil is needed.
