@@ -393,7 +393,8 @@ from tests.strategies import random_system, seeds, stable_poles  # noqa: E402
 @given(seed=seeds)
 def test_random_luenberger_error_decays_as_expm(seed):
     """Any stable random plant, any placed observer, any known input: the residual is
-    exactly C e^{(A − L C) t_k} e0 (the input cancels in the error), to 1e-9 relative."""
+    exactly C e^{(A − L C) t_k} e0 (the input cancels in the error), to 1e-9 relative
+    for a well-conditioned A − L C."""
     rng = np.random.default_rng(seed)
     n = int(rng.integers(1, 5))
     p = int(rng.integers(1, n + 1))
@@ -413,4 +414,8 @@ def test_random_luenberger_error_decays_as_expm(seed):
     A0 = A - L @ C
     want = np.array([C @ sla.expm(A0 * k * ts) @ e0 for k in range(K)])
     scale = 1.0 + np.abs(want).max()
-    np.testing.assert_allclose(tr.observers["lo"]["r"], want, atol=1e-9 * scale)
+    # both sides carry rounding of order eps·κ(V)·‖A0 ts‖ per step (V the eigenvectors
+    # of A0): a single-output placement can give κ ~ 1e5 and ‖L‖ ~ 1e4 (seed 1979)
+    kappa = np.linalg.cond(np.linalg.eig(A0)[1])
+    rtol = max(1e-9, 10 * np.finfo(float).eps * kappa * np.linalg.norm(A0, 2) * ts)
+    np.testing.assert_allclose(tr.observers["lo"]["r"], want, atol=rtol * scale)
