@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import platform
 import time
+from pathlib import Path
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
@@ -17,6 +18,12 @@ import numpy as np
 
 __all__ = ["machine", "best_time", "observer_problem", "riccati_problem", "Section",
            "fmt", "table", "loglog_slope"]
+
+
+#: Where RESULTS.md, results.json and the plots go: benchmarks/ for the whole
+#: run; ``run.py`` points it at benchmarks/out/ (git-ignored) when only some
+#: sections run, so a partial run cannot replace the committed results.
+OUT_DIR = Path(__file__).resolve().parent
 
 
 def _cpu_model() -> str:

@@ -15,6 +15,7 @@ import warnings
 
 import numpy as np
 
+from benchmarks import _common
 from benchmarks._common import Section, best_time, fmt, observer_problem, table
 
 NS = (10, 20, 40, 100, 200)
@@ -247,7 +248,6 @@ def _plot(results):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from pathlib import Path
 
     fig, ax = plt.subplots(1, 2, figsize=(10, 4))
     for name, mk in (("symfdi", "o-"), ("scipy", "s-"), ("slycot", "^-")):
@@ -272,5 +272,5 @@ def _plot(results):
         a.grid(True, which="both", alpha=0.3)
         a.legend()
     fig.tight_layout()
-    fig.savefig(Path(__file__).with_name("placement.png"), dpi=110)
+    fig.savefig(_common.OUT_DIR / "placement.png", dpi=110)
     plt.close(fig)

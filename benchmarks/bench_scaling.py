@@ -10,10 +10,10 @@ E_d and one actuator fault E_f.  Options per kind are fixed across n
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 import numpy as np
 
+from benchmarks import _common
 from benchmarks._common import Section, best_time, fmt, loglog_slope, table
 
 NS = (5, 10, 20, 40, 80, 160, 320)
@@ -102,17 +102,20 @@ def run(lmi_rows=None, deadline: float | None = None) -> Section:
             cond_share[k] = (n, t_c, t_all)
         print(f"  scaling {k}: " + ", ".join(f"n={n} {t:.3g}s" for n, t, _ in res[k]), flush=True)
     cols = sorted(set(NS) | {n for v in res.values() for n, _, _ in v})
-    rows, slopes = [], {}
+    rows, slopes, tail = [], {}, {}
     for k in kinds:
         ok = [(n, t) for n, t, e in res[k] if not e]
         slopes[k] = loglog_slope(*zip(*ok)) if len(ok) >= 2 else float("nan")
+        # the slope between the two largest sizes: the growth once fixed costs are small
+        tail[k] = loglog_slope(*zip(*ok[-2:])) if len(ok) >= 2 else float("nan")
         cells = {n: (fmt(t) + ("" if not e else " (refused)")) for n, t, e in res[k]}
         rows.append([k] + [cells.get(n, "–") for n in cols] +
-                    [fmt(slopes[k], ".2f"), ("LMI section, Clarabel; n = " +
+                    [fmt(slopes[k], ".2f"), fmt(tail[k], ".2f"), ("LMI section, Clarabel; n = " +
                                              ", ".join(str(n) for n, _, _ in res[k])
                                              if k in from_lmi else notes.get(k, ""))])
     sec.data = {"times": {k: [(n, t, e) for n, t, e in v] for k, v in res.items()},
-                "slopes": slopes, "missing": missing, "conditions": cond_share}
+                "slopes": slopes, "tail_slopes": tail, "missing": missing,
+                "conditions": cond_share}
     cond_rows = [[k, n, fmt(tc), fmt(ta), fmt(tc / ta, ".0%") if ta > 0 else "–"]
                  for k, (n, tc, ta) in cond_share.items()]
     refused = {k: [(n, e) for n, _, e in v if e] for k, v in res.items()}
@@ -123,7 +126,8 @@ def run(lmi_rows=None, deadline: float | None = None) -> Section:
         "options fixed across n: " + "; ".join(f"{k}: `{ {kk: vv for kk, vv in o.items() if kk != 'kind'} }`"
                                                for k, o in OPTIONS.items()) + ".",
         "",
-        table(["kind"] + [f"n = {n} [s]" for n in cols] + ["log–log slope", "note"], rows),
+        table(["kind"] + [f"n = {n} [s]" for n in cols]
+              + ["log–log slope (all n)", "slope (two largest n)", "note"], rows),
         "",
         "Where the time goes at the largest n of each kind measured here: the existence "
         "checks alone (`conditions()`, timed like the design: best of up to 3) against the "
@@ -156,5 +160,5 @@ def _plot(res):
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(Path(__file__).with_name("scaling.png"), dpi=110)
+    fig.savefig(_common.OUT_DIR / "scaling.png", dpi=110)
     plt.close(fig)

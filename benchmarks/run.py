@@ -1,7 +1,7 @@
 """Run every benchmark section and write benchmarks/RESULTS.md (+ PNG plots).
 
     python benchmarks/run.py            # what `make bench` calls
-    python benchmarks/run.py placement riccati   # only some sections
+    python benchmarks/run.py placement riccati   # only some: written to benchmarks/out/
 
 Sections (in this order; each tolerates a missing module and writes
 "not measured: module missing"):
@@ -35,6 +35,7 @@ ROOT = HERE.parent
 if str(ROOT) not in sys.path:          # `python benchmarks/run.py` from anywhere
     sys.path.insert(0, str(ROOT))
 
+from benchmarks import _common  # noqa: E402
 from benchmarks._common import Section, machine, table  # noqa: E402
 
 TOTAL_BUDGET_S = 12.5 * 60
@@ -140,6 +141,9 @@ def _summary(sections: dict[str, Section], total: float | None = None) -> str:
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     names = [n for n in ORDER if n in argv] or list(ORDER)
+    if len(names) < len(ORDER):
+        _common.OUT_DIR = HERE / "out"
+        _common.OUT_DIR.mkdir(exist_ok=True)
     start = time.perf_counter()
     info = machine()
     sections: dict[str, Section] = {}
@@ -162,7 +166,7 @@ def main(argv=None) -> int:
               flush=True)
     total = time.perf_counter() - start
     write(sections, info, total, names)
-    print(f"wrote {HERE / 'RESULTS.md'} in {total:.0f} s")
+    print(f"wrote {_common.OUT_DIR / 'RESULTS.md'} in {total:.0f} s")
     return 0
 
 
@@ -183,17 +187,17 @@ def write(sections, info, total, names):
         sec = sections[name]
         md += [f"## {NUMBER[name]}. {sec.title}", "", f"*(section time {sec.seconds:.0f} s)*", "",
                sec.text, ""]
-    if (HERE / "placement.png").exists() or (HERE / "scaling.png").exists():
-        md += ["## Plots", ""]
-        if (HERE / "placement.png").exists():
-            md += ["![placement time and accuracy](placement.png)", ""]
-        if (HERE / "scaling.png").exists():
-            md += ["![design time against n](scaling.png)", ""]
-    (HERE / "RESULTS.md").write_text("\n".join(md))
+    out = _common.OUT_DIR
+    plots = [(f, alt) for f, alt in (("placement.png", "placement time and accuracy"),
+                                     ("scaling.png", "design time against n"))
+             if (out / f).exists()]
+    if plots:
+        md += ["## Plots", ""] + [line for f, alt in plots for line in (f"![{alt}]({f})", "")]
+    (out / "RESULTS.md").write_text("\n".join(md))
     data = {"machine": info, "total_s": total,
             "sections": {k: {"title": s.title, "seconds": s.seconds, "data": s.data}
                          for k, s in sections.items()}}
-    (HERE / "results.json").write_text(json.dumps(data, indent=1, default=_jsonable))
+    (out / "results.json").write_text(json.dumps(data, indent=1, default=_jsonable))
 
 
 def _jsonable(x):
