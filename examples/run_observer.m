@@ -8,7 +8,7 @@
 %   z0       optional: initial observer state (default zeros)
 % then call it by name (addpath the folder holding it; `run(file)` would change
 % into that folder, so a relative matfile would not be found):
-%   addpath('examples'); matfile = 'build/dc_motor/lo.mat'; run_observer
+%   addpath('examples'); matfile = 'build/dc_motor/luenberger.mat'; run_observer
 % Result:
 %   xhat     n x N state estimates, xhat(:, k) at sample k
 %
