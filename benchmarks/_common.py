@@ -164,3 +164,22 @@ class Section:
     text: str = ""
     data: dict = field(default_factory=dict)
     seconds: float = 0.0
+
+
+def random_stable_plant(n: int, seed: int = 0, *, name: str, unknown_input: bool = False):
+    """The LMI and scaling sections' plant: A random/√n with its eigenvalues
+    moved to −|Re λ| − 0.5 + j Im λ, p = max(2, n/4) random outputs, one random
+    input, one actuator fault channel and, with ``unknown_input``, one unknown input."""
+    from symfdi.models.linear import LinearModel
+
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((n, n)) / np.sqrt(n)
+    w, V = np.linalg.eig(A)
+    w = -np.abs(w.real) - 0.5 + 1j * w.imag
+    A = np.real(V @ np.diag(w) @ np.linalg.inv(V))
+    p = max(2, n // 4)
+    C = rng.standard_normal((p, n))
+    B = rng.standard_normal((n, 1))
+    extra = {"E_d": rng.standard_normal((n, 1))} if unknown_input else {}
+    return LinearModel.from_matrices(A, B, C, E_f=rng.standard_normal((n, 1)), name=name,
+                                     **extra)

@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from benchmarks._common import Section, fmt, loglog_slope, table
+from benchmarks._common import Section, fmt, loglog_slope, random_stable_plant, table
 
 NS = (5, 10, 20, 30, 40, 60)
 CAP_S = 120.0     # a (kind, solver) predicted slower than this at the next n is not run
@@ -28,17 +28,7 @@ SCS_TIME_LIMIT_S = 60.0   # SCS's own time limit (default max_iters = 100 000 ca
 
 
 def plant(n: int, seed: int = 0):
-    from symfdi.models.linear import LinearModel
-
-    rng = np.random.default_rng(seed)
-    A = rng.standard_normal((n, n)) / np.sqrt(n)
-    w, V = np.linalg.eig(A)
-    w = -np.abs(w.real) - 0.5 + 1j * w.imag
-    A = np.real(V @ np.diag(w) @ np.linalg.inv(V))
-    p = max(2, n // 4)
-    C = rng.standard_normal((p, n))
-    return LinearModel.from_matrices(A, rng.standard_normal((n, 1)), C,
-                                     E_f=rng.standard_normal((n, 1)), name=f"lmi{n}")
+    return random_stable_plant(n, seed, name=f"lmi{n}")
 
 
 class _Recorder:

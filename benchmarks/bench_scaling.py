@@ -14,7 +14,8 @@ import time
 import numpy as np
 
 from benchmarks import _common
-from benchmarks._common import Section, best_time, fmt, loglog_slope, table
+from benchmarks._common import (Section, best_time, fmt, loglog_slope, random_stable_plant,
+                                table)
 
 NS = (5, 10, 20, 40, 80, 160, 320)
 OPTIONS = {
@@ -31,18 +32,7 @@ CAP_S = 20.0
 
 
 def plant(n: int, seed: int = 0):
-    from symfdi.models.linear import LinearModel
-
-    rng = np.random.default_rng(seed)
-    A = rng.standard_normal((n, n)) / np.sqrt(n)
-    w, V = np.linalg.eig(A)
-    w = -np.abs(w.real) - 0.5 + 1j * w.imag
-    A = np.real(V @ np.diag(w) @ np.linalg.inv(V))
-    p = max(2, n // 4)
-    C = rng.standard_normal((p, n))
-    return LinearModel.from_matrices(A, rng.standard_normal((n, 1)), C,
-                                     E_d=rng.standard_normal((n, 1)),
-                                     E_f=rng.standard_normal((n, 1)), name=f"scale{n}")
+    return random_stable_plant(n, seed, name=f"scale{n}", unknown_input=True)
 
 
 def run(lmi_rows=None, deadline: float | None = None) -> Section:
