@@ -226,24 +226,20 @@ class Engine:
     # -- wiring ---------------------------------------------------------------
     def _io_map(self, fm: ObserverForm) -> dict[str, Any]:
         dp, plant = fm.design.plant, self.plant
-        try:
-            iu = [plant.inputs.index(s) for s in dp.inputs]
-        except ValueError:
-            bad = [s for s in dp.inputs if s not in plant.inputs]
-            raise SpecError(f"observer {fm.name!r} uses input(s) {', '.join(bad)} that the "
-                            f"simulated plant does not have (inputs: "
-                            f"{', '.join(plant.inputs)})", key=f"observers.{fm.name}") from None
-        try:
-            iy = [plant.outputs.index(s) for s in dp.outputs]
-        except ValueError:
-            bad = [s for s in dp.outputs if s not in plant.outputs]
-            raise SpecError(f"observer {fm.name!r} uses output(s) {', '.join(bad)} that the "
-                            f"simulated plant does not have (outputs: "
-                            f"{', '.join(plant.outputs)})", key=f"observers.{fm.name}") from None
-        Su = np.zeros((len(iu), self.m))
-        Su[np.arange(len(iu)), iu] = 1.0
-        Sy = np.zeros((len(iy), self.p))
-        Sy[np.arange(len(iy)), iy] = 1.0
+
+        def select(what: str, wanted, available) -> np.ndarray:
+            """The 0/1 matrix picking the design's signals out of the plant's, by name."""
+            bad = [s for s in wanted if s not in available]
+            if bad:
+                raise SpecError(f"observer {fm.name!r} uses {what}(s) {', '.join(bad)} that "
+                                f"the simulated plant does not have ({what}s: "
+                                f"{', '.join(available)})", key=f"observers.{fm.name}")
+            S = np.zeros((len(wanted), len(available)))
+            S[np.arange(len(wanted)), [available.index(s) for s in wanted]] = 1.0
+            return S
+
+        Su = select("input", dp.inputs, plant.inputs)
+        Sy = select("output", dp.outputs, plant.outputs)
         op = dp.operating_point
         u_op = np.array([op.get(s, 0.0) for s in dp.inputs])
         x_op = np.array([op.get(s, 0.0) for s in dp.states])
