@@ -44,17 +44,9 @@ def scan_run(eng: Engine, X0, zd0, filt0, xs, collect, aux0=()):
     import jax.numpy as jnp
     from jax import lax
 
-    a = jnp.asarray(eng.filter_gain())
-
     def body(carry, ex_k):
         X, zd, filt, nu_prev, aux = carry
-        u_k, d_k, fin_k, f_k, fy_k, v_k, w_k = ex_k
-        wv = eng.w_vector(jnp, X, u_k, d_k, fin_k, f_k, fy_k, v_k)
-        y, rs, xh = eng.sample_outputs(jnp, X, zd, wv)
-        zd_n = eng.discrete_update(jnp, X, zd, wv)
-        Xn, nubar = eng.advance(jnp, X, wv, _scan)
-        Xn = Xn + w_k @ eng.P_w.T
-        filt_n = a * filt + (1 - a) * nubar
+        (Xn, zd_n, filt_n), (wv, y, rs, xh) = eng.step(jnp, _scan, X, zd, filt, ex_k)
         out, aux_n = collect(X, zd, wv, y, rs, xh, nu_prev, aux)
         return (Xn, zd_n, filt_n, filt_n, aux_n), out
 

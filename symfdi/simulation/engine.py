@@ -630,17 +630,24 @@ class Engine:
             out.append(z @ fm.A_z.T + ut @ fm.B_u.T + yt @ fm.B_y.T)
         return tuple(out)
 
-    def step_numpy(self, X, zd, filt, ex_k):
-        """One sample (numpy): outputs at t_k and the state at t_{k+1}."""
+    def step(self, xp, scan, X, zd, filt, ex_k):
+        """One sample in the array namespace ``xp`` (numpy, or jax.numpy inside
+        ``lax.scan``): returns the state at t_{k+1} ``(X, zd, filt)`` and, at t_k,
+        the exogenous vector w, the outputs y, the residuals and the estimates."""
         u_ref, d, f_in, f, f_y, v, wp = ex_k
-        w = self.w_vector(np, X, u_ref, d, f_in, f, f_y, v)
-        y, rs, xh = self.sample_outputs(np, X, zd, w)
-        zd_next = self.discrete_update(np, X, zd, w)
-        Xn, nubar = self.advance(np, X, w, numpy_scan)
+        w = self.w_vector(xp, X, u_ref, d, f_in, f, f_y, v)
+        y, rs, xh = self.sample_outputs(xp, X, zd, w)
+        zd_next = self.discrete_update(xp, X, zd, w)
+        Xn, nubar = self.advance(xp, X, w, scan)
         Xn = Xn + wp @ self.P_w.T
         a = self.filter_gain()
         filt_next = a * filt + (1 - a) * nubar
-        return (Xn, zd_next, filt_next), (y, w[self._w_slices()[0][0]], rs, xh, filt_next)
+        return (Xn, zd_next, filt_next), (w, y, rs, xh)
+
+    def step_numpy(self, X, zd, filt, ex_k):
+        """One sample (numpy): outputs at t_k and the state at t_{k+1}."""
+        state, (w, y, rs, xh) = self.step(np, numpy_scan, X, zd, filt, ex_k)
+        return state, (y, w[self._w_slices()[0][0]], rs, xh, state[2])
 
     def run(self, x0_abs, xhat0: dict, ex: Exogenous, progress: bool = False,
             backend: str = "auto") -> Trace:
