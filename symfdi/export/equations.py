@@ -114,6 +114,7 @@ __all__ = [
     "Injection",
     "ObserverForm",
     "ObserverEquations",
+    "switching_law",
     "observer_form",
     "observer_rhs",
     "c_identifier",
@@ -391,6 +392,17 @@ def observer_form(design: Design) -> ObserverForm:
 # evaluation, numpy or CasADi
 # --------------------------------------------------------------------------
 
+def switching_law(law: str, s, delta: float, xp=np):
+    """φ_δ(s) of the module docstring in the array namespace ``xp`` (numpy or
+    jax.numpy), over the last axis of ``s`` (one vector, or a batch of them):
+    ``"unit"`` s/(‖s‖ + δ), ``"sign"`` sᵢ/(|sᵢ| + δ); with δ = 0 the discontinuous
+    laws s/‖s‖ and sgn(s), 0 at s = 0 (never 0/0)."""
+    if law == "sign":
+        return s / (xp.abs(s) + delta) if delta > 0 else xp.sign(s)
+    ns = xp.sqrt(xp.sum(s * s, axis=-1, keepdims=True))
+    return s / (ns + delta) if delta > 0 else s / xp.where(ns > 0, ns, 1.0)
+
+
 class _Numpy:
     name = "numpy"
 
@@ -407,16 +419,11 @@ class _Numpy:
 
     @staticmethod
     def unit(s, delta):
-        ns = float(np.sqrt(np.dot(s, s)))
-        if delta > 0:
-            return s / (ns + delta)
-        return s / (ns if ns > 0 else 1.0)       # s = 0 gives 0, never 0/0
+        return switching_law("unit", s, delta)
 
     @staticmethod
     def sign(s, delta):
-        if delta > 0:
-            return s / (np.abs(s) + delta)
-        return np.sign(s)
+        return switching_law("sign", s, delta)
 
 
 class _Casadi:

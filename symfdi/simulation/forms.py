@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from symfdi.errors import SpecError
+from symfdi.export.equations import switching_law
 from symfdi.observers.base import Design
 
 __all__ = ["ObserverForm", "Injection", "observer_form", "SMO_KINDS", "KNOWN_KINDS"]
@@ -58,13 +59,7 @@ class Injection:
 
     def __call__(self, e_y, xp=np, mm=None):
         mm = mm or (lambda a, M: a @ M.T)
-        s = mm(e_y, self.S)
-        if self.law == "sign":
-            phi = s / (xp.abs(s) + self.delta) if self.delta > 0 else xp.sign(s)
-        else:
-            nrm = xp.sqrt(xp.sum(s * s, axis=-1, keepdims=True))
-            phi = s / (nrm + self.delta) if self.delta > 0 else s / xp.where(nrm > 0, nrm, 1.0)
-        return mm(phi, self.Gamma)
+        return mm(switching_law(self.law, mm(e_y, self.S), self.delta, xp), self.Gamma)
 
 
 @dataclass(frozen=True, eq=False)
