@@ -18,7 +18,7 @@ from symfdi.observers import smo_walcott_zak as wz
 from symfdi.observers.canonical import output_coordinates
 from tests.strategies import canonical_system
 from tests.test_smo_edwards_spurgeon import model
-from tests.test_smo_tan_edwards import check_te
+from tests.test_smo_tan_edwards import check_te, solver_always_inaccurate
 from tests.test_smo_walcott_zak import check_wz
 
 SAME = 1e-8        # cached vs fresh problem: same data, same solver (relative)
@@ -114,16 +114,7 @@ def test_scs_designs_satisfy_the_identities(seed, monkeypatch):
 
 
 def test_scs_status_is_checked_in_one_attempt(monkeypatch):
-    import cvxpy as cp
-
-    calls = []
-
-    def inaccurate(self, *args, **kwargs):
-        calls.append(kwargs)
-        self._status = cp.OPTIMAL_INACCURATE
-
-    monkeypatch.setattr(cp.Problem, "solve", inaccurate)
-    monkeypatch.setattr(cp.Problem, "status", property(lambda self: self._status))
+    calls = solver_always_inaccurate(monkeypatch)
     monkeypatch.setattr(_lmi, "SOLVER", "SCS")
     A, E, C, _ = canonical_system(1, 4, 2, 1, 1)
     with pytest.raises(SolverError, match=r"scs status 'optimal_inaccurate' with eps 1e-6 "

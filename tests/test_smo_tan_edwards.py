@@ -150,10 +150,12 @@ def test_solver_status_is_checked(monkeypatch):
         te.design(model(A, B, C), "te", {"alpha": 2.0})
 
 
-def test_solver_inaccurate_retries_then_fails(monkeypatch):
+def solver_always_inaccurate(monkeypatch) -> list[dict]:
+    """Make every cvxpy solve end 'optimal_inaccurate'; returns the list that
+    records the keyword arguments of each solve call."""
     import cvxpy as cp
 
-    calls = []
+    calls: list[dict] = []
 
     def inaccurate(self, *args, **kwargs):
         calls.append(kwargs)
@@ -161,6 +163,11 @@ def test_solver_inaccurate_retries_then_fails(monkeypatch):
 
     monkeypatch.setattr(cp.Problem, "solve", inaccurate)
     monkeypatch.setattr(cp.Problem, "status", property(lambda self: self._status))
+    return calls
+
+
+def test_solver_inaccurate_retries_then_fails(monkeypatch):
+    calls = solver_always_inaccurate(monkeypatch)
     A, E, C, _ = canonical_system(1, 4, 2, 1, 1)
     with pytest.raises(SolverError, match="'optimal_inaccurate' with default tolerances; then "
                                           "'optimal_inaccurate' with duality gap 1e-6"):
