@@ -19,3 +19,13 @@ def run(args, capsys):
     code = main([str(a) for a in args])
     out, err = capsys.readouterr()
     return code, out, err
+
+
+#: A two-state plant given by matrices, the starting point of many CLI specs.
+MATRICES = """
+[plant]
+name = "toy"
+A = [[0.0, 1.0], [-2.0, -3.0]]
+B = [[0.0], [1.0]]
+C = [[1.0, 0.0]]
+"""

@@ -25,7 +25,7 @@ import scipy.linalg as sla
 from scipy.optimize import brentq, linear_sum_assignment
 
 from symfdi.cli import main
-from tests._cli import run, write
+from tests._cli import MATRICES, run, write
 
 # -- helpers --------------------------------------------------------------------
 
@@ -409,13 +409,6 @@ def test_usage(argv, code, capsys):
     assert "usage: symfdi" in (out if code == 0 else err)
 
 
-MATRICES = """
-[plant]
-name = "toy"
-A = [[0.0, 1.0], [-2.0, -3.0]]
-B = [[0.0], [1.0]]
-C = [[1.0, 0.0]]
-"""
 LO = '\n[observers.lo]\nkind = "luenberger"\npoles = [-5, -6]\n'
 EQ = """
 [plant]

@@ -13,17 +13,10 @@ import pytest
 import scipy.linalg as sla
 
 from symfdi.cli import main
-from tests._cli import run, write
+from tests._cli import MATRICES, run, write
 
 REPO = Path(__file__).resolve().parents[1]
 
-MATRICES = """
-[plant]
-name = "toy"
-A = [[0.0, 1.0], [-2.0, -3.0]]
-B = [[0.0], [1.0]]
-C = [[1.0, 0.0]]
-"""
 
 LUENBERGER = """
 [observers.lo]
