@@ -40,7 +40,7 @@ from symfdi.observers import _options
 from symfdi.observers.placement import place
 
 __all__ = ["PLACEMENT_TOL", "check_time", "PoleSpec", "parse_pole_spec", "speedup_poles",
-           "select_poles", "GainResult", "requested_poles", "injection_gain"]
+           "select_poles", "GainResult", "requested_poles", "injection_gain", "require_accurate"]
 
 #: Largest relative pole error (``_numerics.relative_error``) a placement may
 #: leave before the design is refused as inaccurate.
@@ -262,10 +262,19 @@ def injection_gain(A: np.ndarray, C: np.ndarray, spec: PoleSpec, *, discrete: bo
     requested_all = np.concatenate([poles, fixed])
     err = relative_error(achieved, requested_all)
     res = GainResult(L, poles, fixed, achieved, err, pl.kappa, pl.method, n_o)
-    if not (err <= PLACEMENT_TOL):
-        cond = Condition("pole placement accurate", False,
-                         f"achieved poles differ from the requested ones by {err:.3g} relative "
-                         f"(> {PLACEMENT_TOL:g}); kappa(X) = {pl.kappa:.3g}, method {pl.method}",
-                         {"pole_error": err, "kappa": pl.kappa})
-        raise SolverError(observer, [cond])
+    require_accurate(observer, err, pl.kappa, method=pl.method)
     return res
+
+
+def require_accurate(observer: str, err: float, kappa: float, *, what: str = "achieved poles",
+                     method: str | None = None, report=()) -> None:
+    """Refuse (SolverError, condition "pole placement accurate") a placement whose
+    poles miss the requested ones by more than ``PLACEMENT_TOL`` relative (or by NaN):
+    an ill-conditioned gain is reported, never exported."""
+    if err <= PLACEMENT_TOL:
+        return
+    detail = (f"{what} differ from the requested ones by {err:.3g} relative "
+              f"(> {PLACEMENT_TOL:g}); kappa(X) = {kappa:.3g}"
+              + (f", method {method}" if method else ""))
+    raise SolverError(observer, [Condition("pole placement accurate", False, detail,
+                                           {"pole_error": err, "kappa": kappa})], report)

@@ -55,10 +55,10 @@ import numpy as np
 
 from symfdi._numerics import rank
 from symfdi.analysis.conditions import Condition, require
-from symfdi.errors import SolverError, SpecError
+from symfdi.errors import SpecError
 from symfdi.models.linear import LinearModel
 from symfdi.observers import canonical as cn
-from symfdi.observers._gain import PLACEMENT_TOL
+from symfdi.observers._gain import require_accurate
 from symfdi.observers._options import check_keys, check_pole_count, parse_poles, parse_positive
 from symfdi.observers.base import Design, make_design
 from symfdi.observers.placement import place
@@ -160,13 +160,7 @@ def design(plant: LinearModel, name: str, options: Mapping[str, Any]) -> Design:
     achieved = np.linalg.eigvals(reduced) if k else np.zeros(0, complex)
     requested = np.concatenate([fixed, np.asarray(poles, complex)])
     err = cn.pole_error(achieved, requested) if k else 0.0
-    if not err <= PLACEMENT_TOL:
-        # as for the Luenberger gain: an inaccurate placement is refused, not exported
-        raise SolverError(name, [Condition(
-            "pole placement accurate", False,
-            f"poles of A11 + L A21 differ from the requested ones by {err:.3g} relative "
-            f"(> {PLACEMENT_TOL:g}); kappa(X) = {kappa:.3g}",
-            {"pole_error": err, "kappa": kappa})], conds)
+    require_accurate(name, err, kappa, what="poles of A11 + L A21", report=conds)
     mats = {"T": T, "L": L, "M": M}
     report = {
         "method": "Utkin observer in the coordinates T = [N_c^T; C] (thesis Eqs 4.51-4.57)",
