@@ -8,11 +8,15 @@ here so that they are stated once.
 
 from __future__ import annotations
 
+import contextlib
+import functools
+
 import numpy as np
 import scipy.linalg as sla
 
 __all__ = [
     "EPS",
+    "norm2",
     "rank_tol",
     "rank",
     "null_space",
@@ -21,9 +25,18 @@ __all__ = [
     "relative_error",
     "freeze",
     "real_schur",
+    "single_blas_thread",
 ]
 
 EPS = float(np.finfo(float).eps)
+
+
+def norm2(M: np.ndarray) -> float:
+    """Spectral norm ‖M‖₂ (largest singular value; 0 for an empty matrix):
+    numpy's ``norm(M, 2)`` without its axis handling, half the time on the
+    small matrices of the conditions."""
+    M = np.asarray(M)
+    return float(np.linalg.svd(M, compute_uv=False)[0]) if M.size else 0.0
 
 
 def rank_tol(M: np.ndarray, scale: float | None = None) -> float:
@@ -35,7 +48,7 @@ def rank_tol(M: np.ndarray, scale: float | None = None) -> float:
     M = np.asarray(M)
     if M.size == 0:
         return 0.0
-    s0 = np.linalg.norm(M, 2)
+    s0 = norm2(M)
     if scale is not None:
         s0 = max(s0, scale)
     return max(M.shape) * EPS * s0
@@ -122,3 +135,31 @@ def real_schur(A: np.ndarray):
             w[i] = T[i, i]
             i += 1
     return T, Z, w
+
+
+@functools.cache
+def _blas_controller():
+    try:
+        from threadpoolctl import ThreadpoolController
+    except ImportError:            # pragma: no cover - a core dependency
+        return None
+    return ThreadpoolController()
+
+
+def single_blas_thread():
+    """A context in which every BLAS loaded in the process runs on one thread.
+
+    numpy, scipy and slycot each ship their own OpenBLAS, with its own pool
+    of threads; a pool spins for a while after each call, so a design that
+    alternates between the libraries (a SLICOT solve, numpy products, a
+    scipy Schur form) has the pools competing for the same cores.  For the
+    dense problems of observer design (n up to a few hundred) one thread per
+    call is faster than that competition: the Kalman design at n = 100 took
+    0.14 s with the default two threads per pool and 0.034 s with one, on a
+    2-core machine (benchmarks/RESULTS.md §3).  The previous limits are
+    restored on exit (threadpoolctl).
+    """
+    ctl = _blas_controller()
+    if ctl is None:                # pragma: no cover
+        return contextlib.nullcontext()
+    return ctl.limit(limits=1, user_api="blas")

@@ -1,0 +1,42 @@
+"""Shared numerical helpers (symfdi._numerics): the spectral norm and the
+single-thread BLAS context."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from threadpoolctl import threadpool_info
+
+from symfdi._numerics import norm2, rank_tol, single_blas_thread
+from tests.strategies import seeds
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=seeds, m=st.integers(0, 6), n=st.integers(0, 6), cplx=st.booleans())
+def test_norm2_is_numpys_spectral_norm(seed, m, n, cplx):
+    rng = np.random.default_rng(seed)
+    M = rng.standard_normal((m, n)) + (1j * rng.standard_normal((m, n)) if cplx else 0)
+    ref = float(np.linalg.norm(M, 2)) if M.size else 0.0
+    assert abs(norm2(M) - ref) <= 1e-14 * max(ref, 1.0)
+
+
+def test_rank_tol_uses_the_spectral_norm():
+    M = np.diag([3.0, 1e-20])
+    assert rank_tol(M) == 2 * np.finfo(float).eps * 3.0
+    assert rank_tol(M, scale=10.0) == 2 * np.finfo(float).eps * 10.0
+
+
+def _blas_threads():
+    return [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+
+
+def test_single_blas_thread_limits_every_blas_and_restores():
+    import scipy.linalg  # noqa: F401 - scipy's and slycot's BLAS loaded as in a design
+    import slycot  # noqa: F401
+
+    before = _blas_threads()
+    assert len(before) >= 1
+    with single_blas_thread():
+        assert _blas_threads() == [1] * len(before)
+    assert _blas_threads() == before
