@@ -296,3 +296,23 @@ def test_full_column_rank_output_certifies_every_mode():
     A, C, _ = unobservable_system(2, 48, [-1.0, 0.5], 55)
     res = pbh(A, C)
     assert relative_error(np.sort_complex(res.modes), [-1.0, 0.5]) < 1e-8
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=seeds, n_o=st.integers(1, 12), n_u=st.integers(0, 3), p=st.integers(1, 3))
+def test_screen_at_small_n_decides_like_the_svd_test(seed, n_o, n_u, p):
+    # the decision-only conditions screen at every n (screen=True): same decision and
+    # modes as one SVD per eigenvalue (screen=False), bounds never above the SVD values
+    rng = np.random.default_rng(seed)
+    fixed = stable_poles(rng, n_u, repeated=True, max_multiplicity=2) if n_u else []
+    A, C, _ = unobservable_system(seed, n_o, fixed, p)
+    fast = _by_eigenvalue(pbh(A, C, screen=True))
+    full = _by_eigenvalue(pbh(A, C, screen=False))
+    assert full.screened == 0
+    assert np.array_equal(fast.unobservable, full.unobservable)
+    assert relative_error(np.sort_complex(fast.modes), np.sort_complex(full.modes)) < 1e-8
+    lb = fast.lower_bound
+    assert np.all(fast.sigma_min[lb] <= full.sigma_min[lb] * (1 + 1e-10) + 1e-13)
+    assert detectable(A, C).holds == bool(np.all(obs.is_stable(full.modes, False)))
+    # observable() keeps exact singular values below SCREEN_MIN_N
+    assert pbh(A, C).screened == 0

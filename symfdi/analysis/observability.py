@@ -18,8 +18,9 @@ mode is unobservable when the smallest singular value of the pencil is below
 ``n · (n + p) · eps · ‖[A; C]‖₂`` (the factor n covers the backward error of
 the computed eigenvalue).
 
-Above ``SCREEN_MIN_N`` states the n SVDs of the test (O(n⁴) in all) are
-screened first: one eigendecomposition gives a certified lower bound on
+Above ``SCREEN_MIN_N`` states (at every n in the conditions that report
+only the decision: detectable, controllable, stabilizable, no uncontrollable
+boundary mode) the n SVDs of the test (O(n⁴) in all) are screened first: one eigendecomposition gives a certified lower bound on
 σ_min at every eigenvalue (:func:`eigenvector_bounds`), and an eigenvalue
 whose bound exceeds ``SCREEN_FACTOR`` times the tolerance is observable
 without its SVD.  Only close, defective or weakly observable eigenvalues are
@@ -51,7 +52,7 @@ from typing import NamedTuple, Sequence
 import numpy as np
 import scipy.linalg as sla
 
-from symfdi._numerics import EPS, rank, rank_tol, real_schur
+from symfdi._numerics import EPS, norm2, rank, rank_tol, real_schur
 from symfdi.analysis.conditions import Condition
 
 __all__ = [
@@ -100,7 +101,7 @@ def stability_margin(A: np.ndarray) -> float:
     A = np.asarray(A)
     if A.size == 0:
         return 0.0
-    return 100.0 * A.shape[0] * EPS * max(1.0, float(np.linalg.norm(A, 2)))
+    return 100.0 * A.shape[0] * EPS * max(1.0, norm2(A))
 
 
 def is_stable(z, discrete: bool, margin: float = 0.0) -> np.ndarray:
@@ -179,7 +180,10 @@ def _clusters(w: np.ndarray, scale: float) -> list[np.ndarray]:
         return i
 
     close = np.abs(w[:, None] - w[None, :]) <= rad
-    for i, j in zip(*np.nonzero(np.triu(close, 1))):
+    pairs = np.nonzero(np.triu(close, 1))
+    if not pairs[0].size:
+        return [np.array([i]) for i in range(n)]
+    for i, j in zip(*pairs):
         parent[find(int(i))] = find(int(j))
     groups: dict[int, list[int]] = {}
     for i in range(n):
@@ -244,18 +248,19 @@ def eigenvector_bounds(A: np.ndarray, C: np.ndarray):
     return mu, beta, away
 
 
-def _pbh(A, C, tol):
+def _pbh(A, C, tol, screen=None):
     A = np.atleast_2d(np.asarray(A, dtype=float))
     n = A.shape[0]
+    screen = n > SCREEN_MIN_N if screen is None else bool(screen)
     C = _rows(C, n)
     if n == 0:
         e = np.zeros(0, dtype=complex)
         return (PBHResult(e, np.zeros(0), np.zeros(0, dtype=bool), 0.0, e,
                           np.zeros(0, dtype=bool)), None, None)
     AC = np.vstack([A, C])
-    scale = float(np.linalg.norm(AC, 2))
+    scale = norm2(AC)
     m = n + C.shape[0]
-    if n > SCREEN_MIN_N and C.shape[0] >= n:
+    if screen and C.shape[0] >= n:
         # C of full column rank: σ_min([A − lambda I; C]) ≥ σ_n(C) at every lambda
         s_C = float(np.linalg.svd(C, compute_uv=False)[n - 1])
         t_hi = tol if tol is not None else n * m * EPS * (scale + float(np.max(np.abs(A).sum(1))))
@@ -264,7 +269,7 @@ def _pbh(A, C, tol):
             w = _sorted(np.linalg.eigvals(A))
             return (PBHResult(w, np.full(n, s_C), np.zeros(n, dtype=bool), t_hi, w,
                               np.ones(n, dtype=bool)), None, None)
-    norm_A = float(np.linalg.norm(A, 2))
+    norm_A = norm2(A)
 
     def tol_hi(lam):
         # an upper bound on the tolerance at lambda (‖[A − lambda I; C]‖₂ ≤ scale + |lambda|)
@@ -273,16 +278,17 @@ def _pbh(A, C, tol):
     def certified(w, lower, clusters):
         """Per cluster: the bound clears the tolerance at every member and at
         the cluster mean (where the SVD test would also be made)."""
-        ok = np.zeros(w.size, dtype=bool)
+        ok = lower > SCREEN_FACTOR * tol_hi(w)
         for g in clusters:
-            fine = np.all(lower[g] > SCREEN_FACTOR * tol_hi(w[g]))
-            if fine and g.size > 1:
-                mean = np.mean(w[g])
-                fine = bool(away(mean)[0] > SCREEN_FACTOR * tol_hi(mean))
-            ok[g] = fine
+            if g.size > 1:
+                fine = bool(np.all(ok[g]))
+                if fine:
+                    mean = np.mean(w[g])
+                    fine = bool(away(mean)[0] > SCREEN_FACTOR * tol_hi(mean))
+                ok[g] = fine
         return ok
 
-    if n > SCREEN_MIN_N:
+    if screen:
         mu, beta, away = eigenvector_bounds(A, C)
         if np.all(certified(mu, beta, _clusters(mu, norm_A))):   # no Schur form needed
             order = np.lexsort((mu.imag, mu.real))
@@ -331,7 +337,7 @@ def _pbh(A, C, tol):
         return best
 
     # certified lower bounds at the Schur form's eigenvalues (large n)
-    if n > SCREEN_MIN_N:
+    if screen:
         lower = away(w)
     else:
         lower = np.full(n, -np.inf)
@@ -352,7 +358,7 @@ def _pbh(A, C, tol):
         return sv, t, (at if lam.imag >= 0 else np.conj(at))
 
     clusters = _clusters(w, norm_A)
-    sure = certified(w, lower, clusters) if n > SCREEN_MIN_N else np.zeros(n, dtype=bool)
+    sure = certified(w, lower, clusters) if screen else np.zeros(n, dtype=bool)
     for g in clusters:
         mean = complex(np.mean(w[g]))
         if abs(mean.imag) <= EPS * max(1.0, abs(mean)):
@@ -375,7 +381,7 @@ def _pbh(A, C, tol):
             T, Z)
 
 
-def pbh(A, C, *, tol: float | None = None) -> PBHResult:
+def pbh(A, C, *, tol: float | None = None, screen: bool | None = None) -> PBHResult:
     """PBH observability test of ``(A, C)`` at every eigenvalue of A.
 
     Parameters
@@ -388,6 +394,15 @@ def pbh(A, C, *, tol: float | None = None) -> PBHResult:
         eigenvalue carries a backward error of about ``n · eps · ‖A‖``
         (LAPACK's bound for the QR algorithm), so at an exactly unobservable
         mode the pencil's smallest singular value is of that size.
+    screen : bool, optional
+        Certify eigenvalues by :func:`eigenvector_bounds` (and a C of full
+        column rank by σ_n(C)) before any SVD.  Default: above
+        ``SCREEN_MIN_N`` states.  The decision is the same either way;
+        only ``sigma_min`` differs, a lower bound where ``lower_bound`` is
+        set.  The conditions that report only the decision (detectable,
+        controllable, stabilizable, no uncontrollable boundary mode) screen
+        at every n; :func:`observable`, which prints σ_min, keeps exact
+        values for small systems.
 
     Notes
     -----
@@ -395,7 +410,7 @@ def pbh(A, C, *, tol: float | None = None) -> PBHResult:
     ``rank [A − lambda I; C] < n``.  The eigenvalues are those of the real
     Schur form of A (the order of its diagonal).
     """
-    return _pbh(A, C, tol)[0]
+    return _pbh(A, C, tol, screen)[0]
 
 
 def unobservable_modes(A, C, *, tol: float | None = None) -> np.ndarray:
@@ -579,11 +594,10 @@ def detectable(A, C, discrete: bool = False, *, names: Sequence[str] = ("A", "C"
     ``sigma_min``, ``tol``.
     """
     A = np.atleast_2d(np.asarray(A, dtype=float))
-    res = pbh(A, C, tol=tol)
+    res = pbh(A, C, tol=tol, screen=True)
     nm = name or f"{_pair(names)} detectable"
     modes = _sorted(res.modes)
-    margin = stability_margin(A)
-    bad = modes[~is_stable(modes, discrete, margin)]
+    bad = modes[~is_stable(modes, discrete, stability_margin(A))] if modes.size else modes
     region = _region(discrete)
     if modes.size == 0:
         detail = f"{_pair(names)} observable: all {res.eigenvalues.size} modes observable"
@@ -604,7 +618,7 @@ def controllable(A, B, *, names: Sequence[str] = ("A", "B"), name: str | None = 
     """Condition ``(A, B) controllable`` (PBH on the dual)."""
     A = np.atleast_2d(np.asarray(A, dtype=float))
     B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
-    res = pbh(A.T, B.T, tol=tol)
+    res = pbh(A.T, B.T, tol=tol, screen=True)
     modes = _sorted(res.modes)
     nm = name or f"{_pair(names)} controllable"
     if modes.size == 0:
@@ -648,10 +662,9 @@ def no_uncontrollable_boundary_modes(A, B, discrete: bool = False, *,
     """
     A = np.atleast_2d(np.asarray(A, dtype=float))
     B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
-    res = pbh(A.T, B.T, tol=tol)
+    res = pbh(A.T, B.T, tol=tol, screen=True)
     modes = _sorted(res.modes)
-    margin = stability_margin(A)
-    bad = modes[on_boundary(modes, discrete, margin)]
+    bad = modes[on_boundary(modes, discrete, stability_margin(A))] if modes.size else modes
     where = _boundary(discrete)
     nm = name or f"{_pair(names)} has no uncontrollable mode {where}"
     if modes.size == 0:
@@ -692,11 +705,17 @@ def _sym_eigs(M) -> np.ndarray:
     return np.linalg.eigvalsh((M + M.T) / 2) if M.size else np.zeros(0)
 
 
+def _sym_rank_tol(M, w) -> float:
+    """:func:`symfdi._numerics.rank_tol` of a symmetric M from its
+    eigenvalues w (‖M‖₂ = max |w|), without a second decomposition."""
+    return max(np.shape(np.atleast_2d(M))) * EPS * float(np.max(np.abs(w))) if w.size else 0.0
+
+
 def positive_definite(M, label: str, *, name: str | None = None) -> Condition:
     """Condition ``label > 0``: symmetric with every eigenvalue above
     ``rank_tol(M)`` (so a numerically singular matrix fails)."""
     w = _sym_eigs(M)
-    tol = rank_tol(np.atleast_2d(M)) if w.size else 0.0
+    tol = _sym_rank_tol(M, w)
     ok = bool(w.size == 0 or w[0] > tol)
     detail = f"eigenvalues of {label}: {fmt_list(w, 4)}"
     if not ok:
@@ -707,7 +726,7 @@ def positive_definite(M, label: str, *, name: str | None = None) -> Condition:
 def positive_semidefinite(M, label: str, *, name: str | None = None) -> Condition:
     """Condition ``label ≥ 0``: no eigenvalue below ``-rank_tol(M)``."""
     w = _sym_eigs(M)
-    tol = rank_tol(np.atleast_2d(M)) if w.size else 0.0
+    tol = _sym_rank_tol(M, w)
     ok = bool(w.size == 0 or w[0] >= -tol)
     detail = f"eigenvalues of {label}: {fmt_list(w, 4)}"
     if not ok:
