@@ -238,16 +238,84 @@ def test_unknown_key_refused():
         kalman.design(dc_motor(), "ko", {"poles": [-1, -2]})
 
 
+def _fail(*args, **kw):
+    raise np.linalg.LinAlgError("failed to find a finite solution")
+
+
 def test_solver_failure_is_solver_error(monkeypatch):
-    def fail(*args, **kw):
-        raise np.linalg.LinAlgError("failed to find a finite solution")
-    monkeypatch.setattr(kalman.sla, "solve_continuous_are", fail)
+    monkeypatch.setattr(kalman, "_slicot", _fail)
+    monkeypatch.setattr(kalman.sla, "solve_continuous_are", _fail)
     with pytest.raises(SolverError, match=r"stabilizing Riccati solution fails: "
-                                          r"scipy.linalg.solve_continuous_are failed"):
+                                          r"slycot.sb02md failed: failed to find a finite "
+                                          r"solution; scipy.linalg.solve_continuous_are failed"):
         kalman.design(dc_motor(), "ko", {})
 
 
 def test_non_stabilizing_solution_is_solver_error(monkeypatch):
-    monkeypatch.setattr(kalman.sla, "solve_continuous_are", lambda *a, **k: np.zeros((2, 2)))
-    with pytest.raises(SolverError, match=r"returned P with relative residual"):
+    zero = lambda *a, **k: np.zeros((2, 2))    # noqa: E731
+    monkeypatch.setattr(kalman, "_slicot", zero)
+    monkeypatch.setattr(kalman.sla, "solve_continuous_are", zero)
+    # (from P = 0 the Newton step gives the Lyapunov solution of the stable A: still refused)
+    with pytest.raises(SolverError, match=r"slycot.sb02md( \+ 1 Newton step)? returned P with "
+                                          r"relative residual 0.00699, smallest eigenvalue .*; "
+                                          r"scipy.linalg.solve_continuous_are.* returned P"):
         kalman.design(dc_motor(), "ko", {})
+
+
+# -- the solvers: SLICOT first, a Newton step, scipy as the fall-back ------------
+def test_report_names_slicot_and_residual_at_rounding_level():
+    pl = dc_motor()
+    d = kalman.design(pl, "ko", {"Q": [1e-2, 1e2], "R": [1e-4, 1e-2]})
+    assert d.report["solver"].startswith("slycot.sb02md")
+    assert d.report["riccati_residual"] < 1e-14
+    d = kalman.design(pl.discretize(1e-3), "ko", {"Q": [1e-5, 1e-1], "R": [1e-4, 1e-2]})
+    assert d.report["solver"].startswith("slycot.sb02od")
+    assert d.report["riccati_residual"] < 1e-14
+
+
+@pytest.mark.parametrize("discrete", [False, True])
+def test_newton_step_repairs_an_inaccurate_solution(monkeypatch, discrete):
+    pl = dc_motor()
+    if discrete:
+        pl = pl.discretize(1e-2)
+    exact = kalman._scipy(pl.A, pl.C, np.eye(2), np.eye(2), discrete)
+    off = exact * (1 + 1e-6 * np.array([[1.0, -2.0], [-2.0, 3.0]]))
+    monkeypatch.setattr(kalman, "_slicot", lambda *a: off)
+    d = kalman.design(pl, "ko", {})
+    res_off = kalman._equation(pl.A, pl.C, np.eye(2), np.eye(2), off, discrete)[3]
+    assert res_off > 1e-8                                # the stub is visibly wrong ...
+    assert d.report["solver"].endswith(" + 1 Newton step")
+    assert d.report["riccati_residual"] < 1e-12          # ... Newton converges quadratically
+    assert rel(d.matrices["P"], exact) < 1e-11
+
+
+def test_scipy_takes_over_when_slicot_is_not_stabilizing(monkeypatch):
+    monkeypatch.setattr(kalman, "_slicot", lambda *a: -np.eye(2))
+    d = kalman.design(dc_motor(), "ko", {})
+    assert d.report["solver"].startswith("scipy.linalg.solve_continuous_are")
+    P = sla.solve_continuous_are(dc_motor().A.T, dc_motor().C.T, np.eye(2), np.eye(2))
+    assert rel(d.matrices["P"], P) < TOL
+
+
+@settings(max_examples=10, deadline=None)
+@given(seed=seeds, n=st.integers(1, 12), discrete=st.booleans())
+def test_lyapunov_on_schur_form_matches_scipy(seed, n, discrete):
+    rng = np.random.default_rng(seed)
+    M = rng.standard_normal((n, n))
+    w = np.linalg.eigvals(M)
+    Ac = M / (1.1 * np.max(np.abs(w))) if discrete else M - (np.max(w.real) + 0.5) * np.eye(n)
+    F = rng.standard_normal((n, n))
+    F = F + F.T
+    T, U, _ = kalman.real_schur(Ac)
+    X = kalman._lyapunov_schur(T, U, F, discrete)
+    ref = sla.solve_discrete_lyapunov(Ac, -F) if discrete else \
+        sla.solve_continuous_lyapunov(Ac, F)
+    assert rel(X, ref) < 1e-9
+
+
+@pytest.mark.parametrize("Q", [np.diag([4.0, 0.0, 2.0]),
+                               np.array([[2.0, 1.0, 0.0], [1.0, 2.0, 0.0], [0.0, 0.0, 1.0]])])
+def test_sqrt_psd_squares_back(Q):
+    S = kalman._sqrt_psd(Q)
+    assert np.allclose(S, S.T, atol=1e-15) and np.allclose(S @ S, Q, atol=1e-14)
+    assert np.all(np.linalg.eigvalsh(S) >= -1e-15)

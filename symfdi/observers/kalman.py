@@ -13,12 +13,12 @@ Steady state
 continuous
     P solves the CARE ``A P + P Aᵀ − P Cᵀ R⁻¹ C P + G Q Gᵀ = 0`` (the control
     Riccati equation of the dual pair, ``scipy.linalg.solve_continuous_are(Aᵀ,
-    Cᵀ, G Q Gᵀ, R)``), ``L = P Cᵀ R⁻¹``; the observer is that of the Luenberger
+    Cᵀ, G Q Gᵀ, R)``; solved by SLICOT SB02MD), ``L = P Cᵀ R⁻¹``; the observer is that of the Luenberger
     kind, ``x̂' = A x̂ + B u + L (y − C x̂ − D u)``.
 discrete
     P is the a-priori (predicted) covariance, solving the DARE
     ``P = A P Aᵀ − A P Cᵀ (C P Cᵀ + R)⁻¹ C P Aᵀ + G Q Gᵀ``
-    (``solve_discrete_are(Aᵀ, Cᵀ, G Q Gᵀ, R)``); ``K = P Cᵀ (C P Cᵀ + R)⁻¹``
+    (``solve_discrete_are(Aᵀ, Cᵀ, G Q Gᵀ, R)``; solved by SLICOT SB02OD); ``K = P Cᵀ (C P Cᵀ + R)⁻¹``
     is the measurement-update gain (Eq 4.29 at steady state) and ``L = A K``
     the one-step predictor gain: ``x̂[k+1|k] = A x̂[k|k−1] + B u + L (y − C
     x̂[k|k−1] − D u)``.
@@ -37,13 +37,14 @@ The time-varying recursion (Eqs 4.25–4.31) is :class:`KalmanFilter`.
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Mapping, NamedTuple
 
 import numpy as np
 import scipy.linalg as sla
 
-from symfdi._numerics import EPS, freeze, real_schur
+from symfdi._numerics import EPS, freeze, norm2, real_schur, single_blas_thread
 from symfdi.analysis.conditions import Condition, require
 from symfdi.analysis.observability import (detectable, fmt_list, is_stable,
                                            no_uncontrollable_boundary_modes, positive_definite,
@@ -92,6 +93,10 @@ def _parse(plant: LinearModel, options: Mapping[str, Any]):
 
 
 def _sqrt_psd(Q: np.ndarray) -> np.ndarray:
+    """The symmetric square root of Q ≥ 0 (negative rounding clipped)."""
+    d = np.diagonal(Q)
+    if np.array_equal(Q, np.diag(d)):            # the usual diagonal covariance
+        return np.diag(np.sqrt(np.clip(d, 0.0, None)))
     w, V = np.linalg.eigh(Q)
     return V @ np.diag(np.sqrt(np.clip(w, 0.0, None))) @ V.T
 
@@ -117,48 +122,186 @@ def conditions(plant: LinearModel, options: Mapping[str, Any]) -> tuple[Conditio
 
 # ---------------------------------------------------------------------------
 # steady-state design
-def _riccati_numbers(A, C, W, R, P, L, discrete):
-    """Relative residual and a first-order condition estimate of the ARE,
-    and the observer poles eig(A − L C).
+#: Relative residual above which a solution gets one Newton correction
+#: (about 450 eps: SB02MD's Schur method lands at 1e-14 … 2e-12 on the
+#: benchmark plants of order 10 … 400, the correction brings those above
+#: this to 5e-15 … 2e-14).
+REFINE_ABOVE = 1e-13
+#: A solution this accurate is kept without trying the next solver.
+GOOD_RESIDUAL = 1e-10
 
-    residual: ``‖Res(P)‖_F / Σ ‖term‖_F`` over the terms of the equation.
-    condition: ``‖Ω⁻¹‖ · Σ ‖data term‖_F / ‖P‖_F`` with Ω the Lyapunov (Stein)
-    operator of the closed loop ``A_c = A − L C``; ``‖Ω⁻¹‖₂`` on symmetric
-    arguments is ``‖X‖₂`` for ``Ω(X) = I`` (the operator is positive), so the
-    estimate costs one Lyapunov solve (after Byers 1985 / Kenney & Hewer
-    1990: perturbations of size δ in the data move P by about κ δ relative).
+
+def _slicot(A, C, W, R, discrete):
+    """SLICOT through slycot, on the dual (control) form of the equation.
+
+    continuous: SB02MD, the Schur method on the Hamiltonian matrix
+    ``[[Aᵀ, −Cᵀ R⁻¹ C], [−W, −A]]`` (Laub 1979); discrete: SB02OD, the
+    deflating subspace of the extended symplectic pencil, which needs no
+    inverse of A (Van Dooren 1981).  SB02MD's discrete variant inverts A
+    and loses up to 1e-3 relative on the benchmark plants, so it is not used.
     """
-    Ac = A - L @ C
-    n = A.shape[0]
+    import slycot
+
+    p, n = C.shape
+    if discrete:
+        return slycot.sb02od(n, p, A.T.copy(), C.T.copy(), W.copy(), R.copy(), "D")[0]
+    G = C.T @ np.linalg.solve(R, C)
+    return slycot.sb02md(n, A.T.copy(), (G + G.T) / 2, W.copy(), "C")[0]
+
+
+def _scipy(A, C, W, R, discrete):
+    """scipy's generalized-eigenvalue (QZ) solver on the extended pencil
+    (Arnold & Laub 1984), with balancing."""
+    if discrete:
+        return sla.solve_discrete_are(A.T, C.T, W, R)
+    return sla.solve_continuous_are(A.T, C.T, W, R)
+
+
+def _solvers(discrete):
+    """The solvers in the order they are tried: SLICOT (3–4× faster than
+    scipy's QZ for the CARE, 1.5–3× for the DARE), then scipy."""
+    if discrete:
+        return (("slycot.sb02od", _slicot), ("scipy.linalg.solve_discrete_are", _scipy))
+    return (("slycot.sb02md", _slicot), ("scipy.linalg.solve_continuous_are", _scipy))
+
+
+def _lyapunov_schur(T, U, F, discrete):
+    """X with ``A_c X + X A_cᵀ = F`` (continuous) or ``A_c X A_cᵀ − X = F``
+    (discrete) for ``A_c = U T Uᵀ`` in real Schur form: Bartels–Stewart
+    (LAPACK DTRSYL) / the Schur method for the Stein equation (SLICOT SB03MD,
+    Barraud 1977).  ``None`` when the solver reports a singular operator."""
+    if discrete:
+        import slycot
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")       # SB03MD warns: perturbed eigenvalues used
+            try:
+                X, scale = slycot.sb03md57(T, U, F.copy(), dico="D", job="X", fact="F",
+                                           trana="T")[2:4]
+            except (RuntimeError, Warning):
+                return None
+        return X / scale if scale > 0 else None
+    Y, scale, info = sla.lapack.dtrsyl(T, T, U.T @ F @ U, trana="N", tranb="T", isgn=1)
+    return U @ (Y / scale) @ U.T if info >= 0 and scale > 0 else None
+
+
+class _Solution(NamedTuple):
+    P: np.ndarray
+    L: np.ndarray
+    K: np.ndarray | None
+    residual: float
+    condition: float | None
+    poles: np.ndarray
+    solver: str
+    P_eigenvalues: np.ndarray
+
+    def acceptable(self, discrete) -> bool:
+        """Stabilizing, P ≥ 0 and a relative residual below 1e-6."""
+        w = self.P_eigenvalues
+        psd = w.size == 0 or w[0] >= -1e3 * EPS * max(1.0, abs(w[-1]))
+        return bool(np.all(is_stable(self.poles, discrete)) and psd and self.residual < 1e-6)
+
+
+def _equation(A, C, W, R, P, discrete):
+    """The gains and the residual of the observer Riccati equation at P:
+    ``(L, K, Res, ‖Res‖_F / Σ ‖term‖_F, terms)``."""
     if discrete:
         S = C @ P @ C.T + R
-        APC = A @ P @ C.T
-        terms = [A @ P @ A.T, P, APC @ np.linalg.solve(S, APC.T), W]
+        K = np.linalg.solve(S, C @ P).T          # P Cᵀ S⁻¹ (S symmetric)
+        L = A @ K
+        terms = [A @ P @ A.T, P, L @ S @ L.T, W]
         res = terms[0] - terms[1] - terms[2] + terms[3]
-        X = sla.solve_discrete_lyapunov(Ac, np.eye(n))
-        poles = np.linalg.eigvals(Ac)
     else:
-        PC = P @ C.T
-        terms = [A @ P, P @ A.T, PC @ np.linalg.solve(R, PC.T), W]
+        K = None
+        L = np.linalg.solve(R, C @ P).T          # P Cᵀ R⁻¹
+        terms = [A @ P, P @ A.T, L @ R @ L.T, W]
         res = terms[0] + terms[1] - terms[2] + terms[3]
-        # one real Schur form A_c = U T Uᵀ gives the observer poles and the
-        # Lyapunov solve (Bartels–Stewart: T Y + Y Tᵀ = −I, X = U Y Uᵀ)
-        T, U, poles = real_schur(Ac)
-        Y, scale, info = sla.lapack.dtrsyl(T, T, -np.eye(n), trana="N", tranb="T", isgn=1)
-        X = U @ (Y / scale) @ U.T if info >= 0 and scale > 0 else \
-            sla.solve_continuous_lyapunov(Ac, -np.eye(n))
+    res = (res + res.T) / 2
     tot = sum(np.linalg.norm(t) for t in terms)
     rel = float(np.linalg.norm(res) / tot) if tot > 0 else 0.0
+    return L, K, res, rel, terms
+
+
+def _refined(A, C, W, R, P, discrete, solver) -> _Solution:
+    """P with at most one Newton correction, its gains, residual, condition
+    estimate and observer poles.
+
+    Newton (Kleinman 1968; Hewer 1971) in correction form from the closed
+    loop ``A_c = A − L C`` of P: ``A_c E + E A_cᵀ = −Res(P)`` (continuous),
+    ``A_c E A_cᵀ − E = −Res(P)`` (discrete), ``P ← P + E``; one step
+    reduces the residual of a backward-stable solution to rounding level
+    (Benner & Byers 1998).  It is taken only when the residual exceeds
+    ``REFINE_ABOVE`` and kept only when it lowers the residual.
+
+    condition: ``‖Ω⁻¹‖ · Σ ‖data term‖_F / ‖P‖_F`` with Ω the Lyapunov
+    (Stein) operator of the closed loop; ``‖Ω⁻¹‖₂`` on symmetric arguments
+    is ``‖X‖₂`` for ``Ω(X) = I`` (the operator is positive), so the estimate
+    costs one more solve on the Schur form that also gives the poles (after
+    Byers 1985 / Kenney & Hewer 1990: perturbations of size δ in the data
+    move P by about κ δ relative).
+    """
+    n = A.shape[0]
+    P = (P + P.T) / 2
+    L, K, res, rel, terms = _equation(A, C, W, R, P, discrete)
+    T, U, poles = real_schur(A - L @ C)
+    if rel > REFINE_ABOVE and np.all(is_stable(poles, discrete)):
+        E = _lyapunov_schur(T, U, -res, discrete)
+        if E is not None:
+            P1 = P + (E + E.T) / 2
+            L1, K1, res1, rel1, terms1 = _equation(A, C, W, R, P1, discrete)
+            if rel1 < rel:
+                P, L, K, rel, terms = P1, L1, K1, rel1, terms1
+                solver += " + 1 Newton step"
+                T, U, poles = real_schur(A - L @ C)
+    X = _lyapunov_schur(T, U, -np.eye(n), discrete) if np.all(is_stable(poles, discrete)) \
+        else None
     nP = float(np.linalg.norm(P))
     data = [np.linalg.norm(W), np.linalg.norm(terms[0]) + np.linalg.norm(terms[1]),
             np.linalg.norm(terms[2])]
-    cond = float(np.linalg.norm(X, 2) * sum(data) / nP) if nP > 0 else None
-    return rel, cond, poles
+    cond = float(norm2(X) * sum(data) / nP) if nP > 0 and X is not None else None
+    w_P = np.linalg.eigvalsh(P) if P.size else np.zeros(0)
+    return _Solution(P, L, K, rel, cond, poles, solver, w_P)
+
+
+def _solve(name, A, C, W, R, discrete, conds) -> _Solution:
+    """The first solution of :func:`_solvers` that is stabilizing with a
+    residual below ``GOOD_RESIDUAL``; else the best acceptable one; else
+    SolverError with what every solver gave."""
+    best, notes = None, []
+    for solver, solve in _solvers(discrete):
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # SLICOT's accuracy warnings: judged below
+                P = solve(A, C, W, R, discrete)
+        except (np.linalg.LinAlgError, ValueError, RuntimeError) as exc:
+            notes.append(f"{solver} failed: {exc}")
+            continue
+        sol = _refined(A, C, W, R, P, discrete, solver)
+        if sol.acceptable(discrete):
+            if best is None or sol.residual < best.residual:
+                best = sol
+            if sol.residual <= GOOD_RESIDUAL:
+                break
+        else:
+            w_P = sol.P_eigenvalues if sol.P.size else np.zeros(1)
+            notes.append(f"{sol.solver} returned P with relative residual {sol.residual:.3g}, "
+                         f"smallest eigenvalue {w_P[0]:.3g}, observer poles "
+                         f"{fmt_list(sol.poles, 4)}")
+    if best is None:
+        raise SolverError(name, [Condition("stabilizing Riccati solution", False,
+                                           "; ".join(notes))], conds)
+    return best
 
 
 def design(plant: LinearModel, name: str, options: Mapping[str, Any]) -> Design:
     """Steady-state Kalman gain (CONTRACT §4: ``L, P, Q, R``, ``G`` when given,
     discrete also ``K``).
+
+    The Riccati equation is solved by SLICOT (:func:`_slicot`), or by scipy
+    when SLICOT fails or misses ``GOOD_RESIDUAL``, and refined by one Newton
+    step when its residual is above ``REFINE_ABOVE``; the report names the
+    solver.  BLAS runs on one thread meanwhile
+    (:func:`symfdi._numerics.single_blas_thread`).
 
     Raises
     ------
@@ -167,56 +310,26 @@ def design(plant: LinearModel, name: str, options: Mapping[str, Any]) -> Design:
     ConditionError
         a condition of :func:`conditions` fails.
     SolverError
-        scipy's Riccati solver fails or returns a non-stabilizing solution.
+        no solver returns a stabilizing solution P ≥ 0 with a relative
+        residual below 1e-6.
     """
     discrete, Q, R, G, g_given = _parse(plant, options)
-    conds = require(name, _conditions(plant, discrete, Q, R, G))
-    A, C = plant.A, plant.C
-    W = G @ Q @ G.T
-    W = (W + W.T) / 2
-    solver = "scipy.linalg.solve_discrete_are" if discrete else \
-        "scipy.linalg.solve_continuous_are"
-    try:
-        if discrete:
-            P = sla.solve_discrete_are(A.T, C.T, W, R)
-        else:
-            P = sla.solve_continuous_are(A.T, C.T, W, R)
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        raise SolverError(name, [Condition("stabilizing Riccati solution", False,
-                                           f"{solver} failed: {exc}")], conds) from None
-    P = (P + P.T) / 2
-    matrices: dict[str, np.ndarray] = {}
-    if discrete:
-        S = C @ P @ C.T + R
-        K = np.linalg.solve(S, C @ P).T          # P Cᵀ S⁻¹ (S symmetric)
-        L = A @ K
-    else:
-        K = None
-        L = np.linalg.solve(R, C @ P).T          # P Cᵀ R⁻¹
-    rel, cond, poles = _riccati_numbers(A, C, W, R, P, L, discrete)
-    w_P = np.linalg.eigvalsh(P) if P.size else np.zeros(0)
-    stable = bool(np.all(is_stable(poles, discrete)))
-    psd = bool(w_P.size == 0 or w_P[0] >= -1e3 * EPS * max(1.0, abs(w_P[-1])))
-    if not (stable and psd and rel < 1e-6):
-        raise SolverError(name, [Condition(
-            "stabilizing Riccati solution", False,
-            f"{solver} returned P with relative residual {rel:.3g}, smallest eigenvalue "
-            f"{w_P[0] if w_P.size else 0:.3g}, observer poles {fmt_list(poles, 4)}")], conds)
-    matrices["L"] = L
-    matrices["P"] = P
-    matrices["Q"] = Q
-    matrices["R"] = R
+    with single_blas_thread():
+        conds = require(name, _conditions(plant, discrete, Q, R, G))
+        W = G @ Q @ G.T
+        sol = _solve(name, plant.A, plant.C, (W + W.T) / 2, R, discrete, conds)
+    matrices: dict[str, np.ndarray] = {"L": sol.L, "P": sol.P, "Q": Q, "R": R}
     if g_given:
         matrices["G"] = G
-    if K is not None:
-        matrices["K"] = K
+    if sol.K is not None:
+        matrices["K"] = sol.K
     report = {
-        "riccati_residual": rel,
-        "riccati_condition": cond,
-        "solver": solver,
-        "P_eigenvalues": w_P,
+        "riccati_residual": sol.residual,
+        "riccati_condition": sol.condition,
+        "solver": sol.solver,
+        "P_eigenvalues": sol.P_eigenvalues,
     }
-    return make_design(name, KIND, plant, matrices, observer_poles=poles, conditions=conds,
+    return make_design(name, KIND, plant, matrices, observer_poles=sol.poles, conditions=conds,
                        report=report)
 
 
