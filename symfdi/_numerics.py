@@ -146,7 +146,11 @@ def _blas_controller():
     return ThreadpoolController()
 
 
-def single_blas_thread():
+#: Below this order OpenBLAS runs its calls on one thread anyway: no limit is set.
+SINGLE_THREAD_MIN_N = 48
+
+
+def single_blas_thread(n: int | None = None):
     """A context in which every BLAS loaded in the process runs on one thread.
 
     numpy, scipy and slycot each ship their own OpenBLAS, with its own pool
@@ -154,12 +158,15 @@ def single_blas_thread():
     alternates between the libraries (a SLICOT solve, numpy products, a
     scipy Schur form) has the pools competing for the same cores.  For the
     dense problems of observer design (n up to a few hundred) one thread per
-    call is faster than that competition: the Kalman design at n = 100 took
-    0.14 s with the default two threads per pool and 0.034 s with one, on a
-    2-core machine (benchmarks/RESULTS.md §3).  The previous limits are
-    restored on exit (threadpoolctl).
+    call is faster than that competition: at n = 100 the Kalman solve with its
+    Newton step and report took 0.14 s with the default two threads per pool
+    and 0.034 s with one, on a 2-core machine (scipy's own solve also gains:
+    5.6 s against 6.2 s at n = 400).  The previous limits are
+    restored on exit (threadpoolctl).  With the problem order ``n`` below
+    ``SINGLE_THREAD_MIN_N`` nothing is changed (that costs 30 µs, a few % of
+    a design of that size).
     """
     ctl = _blas_controller()
-    if ctl is None:                # pragma: no cover
+    if ctl is None or (n is not None and n < SINGLE_THREAD_MIN_N):
         return contextlib.nullcontext()
     return ctl.limit(limits=1, user_api="blas")

@@ -40,3 +40,13 @@ def test_single_blas_thread_limits_every_blas_and_restores():
     with single_blas_thread():
         assert _blas_threads() == [1] * len(before)
     assert _blas_threads() == before
+
+
+def test_single_blas_thread_leaves_small_problems_alone():
+    from symfdi._numerics import SINGLE_THREAD_MIN_N
+
+    before = _blas_threads()
+    with single_blas_thread(SINGLE_THREAD_MIN_N - 1):
+        assert _blas_threads() == before
+    with single_blas_thread(SINGLE_THREAD_MIN_N):
+        assert _blas_threads() == [1] * len(before)

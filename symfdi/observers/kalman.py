@@ -314,7 +314,7 @@ def design(plant: LinearModel, name: str, options: Mapping[str, Any]) -> Design:
         residual below 1e-6.
     """
     discrete, Q, R, G, g_given = _parse(plant, options)
-    with single_blas_thread():
+    with single_blas_thread(plant.n):
         conds = require(name, _conditions(plant, discrete, Q, R, G))
         W = G @ Q @ G.T
         sol = _solve(name, plant.A, plant.C, (W + W.T) / 2, R, discrete, conds)
