@@ -1,6 +1,8 @@
-"""Section 3: CARE / DARE — scipy vs slycot (sb02md via python-control) vs
-scipy + one Newton correction, and symfdi's Kalman design (which calls scipy
-and adds the residual and a condition estimate to every design).
+"""Section 3: CARE / DARE — scipy vs slycot (python-control's ``care`` /
+``dare`` with method="slycot": SB02MD / SG02AD) vs scipy + one Newton
+correction, and symfdi's whole Kalman design (SLICOT SB02MD / SB02OD, one
+Newton step when the residual is above 1e-13, the existence checks and the
+residual and a condition estimate in every design report).
 
 Problem: :func:`benchmarks._common.riccati_problem` — the observer Riccati
 equation of a random, well-conditioned plant, in the dual (control) form
@@ -117,7 +119,8 @@ def _interleaved(fa, fb, rep: int, budget: float = 10.0):
 def _design_numbers(A, C, W, R, discrete, d) -> dict:
     return {"residual": residual(A, C, W, R, np.asarray(d.matrices["P"]), discrete),
             "reported_residual": d.report.get("riccati_residual"),
-            "condition": d.report.get("riccati_condition")}
+            "condition": d.report.get("riccati_condition"),
+            "solver": d.report.get("solver")}
 
 
 def run(deadline: float | None = None) -> Section:
@@ -126,7 +129,7 @@ def run(deadline: float | None = None) -> Section:
     for discrete in (False, True):
         for n in NS:
             A, C, W, R = riccati_problem(n, discrete=discrete)
-            rep = 20 if n <= 10 else 5 if n <= 100 else 2
+            rep = 200 if n <= 10 else 5 if n <= 100 else 2
             row = {"n": n, "equation": "DARE" if discrete else "CARE"}
             late = deadline is not None and time.perf_counter() > deadline
             try:
@@ -178,35 +181,43 @@ def run(deadline: float | None = None) -> Section:
     sec.data["design_reported"] = (len(reported), len(out))
     sec.data["worst_design_residual"] = max(
         (r["symfdi kalman.design"]["residual"] for r in reported), default=None)
+    slow = [(e, n, x) for e, n, x in design_ratio if x > 1.0]
+    solvers = sorted({r["symfdi kalman.design"].get("solver") for r in reported})
+    extra = ", ".join(
+        f"{r['equation']} n = {r['n']}: {r['symfdi kalman.design']['time'] - r['scipy']['time']:+.3g} s"
+        for r in out if "time" in r["symfdi kalman.design"])
     sec.text = "\n".join([
         "Observer Riccati equations of a random plant (A random/√n, for the DARE scaled to "
         "spectral radius 0.95; p = n/4 outputs; W = I, R = I), solved in the dual form. "
         "Relative residual = ‖Res(P)‖_F / Σ‖terms‖_F, recomputed here for every solver. "
-        "`scipy+newton` is scipy followed by one Newton correction (one Lyapunov/Stein "
-        "solve, `benchmarks/bench_riccati.newton_correction`); `symfdi kalman.design` is "
-        "the whole Kalman design (scipy + checks of the existence conditions + the "
-        "residual and a condition estimate in the design report); scipy and the design are "
-        "called alternately and each gets its best time (up to 20 pairs at n = 10, 5 up to "
-        "n = 100, 2 above), so a change of load hits both.",
+        "`slycot` is python-control's `care` / `dare` with method=\"slycot\" (SB02MD / "
+        "SG02AD); `scipy+newton` is scipy followed by one Newton correction (one "
+        "Lyapunov/Stein solve, `benchmarks/bench_riccati.newton_correction`); `symfdi "
+        "kalman.design` is the whole Kalman design on a ready-made plant: the existence "
+        "checks, SLICOT's solver (SB02MD for the CARE, SB02OD for the DARE; scipy only "
+        "when SLICOT fails or misses 1e-10), one Newton step on the closed loop's Schur "
+        "form when the residual is above 1e-13, and the report (residual, condition "
+        "estimate, poles), with BLAS on one thread (`symfdi._numerics.single_blas_thread`). "
+        "scipy and the design are called alternately and each gets its best time (up to 200 "
+        "pairs at n = 10, 5 up to n = 100, 2 above), so a change of load hits both.",
         "",
         table(hdr, rows),
         "",
         f"- worst scipy residual {worst_scipy:.1e} "
         f"({'≤' if worst_scipy <= 1e-12 else '>'} 1e-12), worst slycot {worst_sly:.1e}; one "
         "Newton step brings every residual to ~1e-14 for a fraction of the solve time.",
+        "- solvers the designs reported: " + ", ".join(f"`{x}`" for x in solvers) + ".",
         "- symfdi's whole design / scipy's solve alone: "
-        + ", ".join(f"{e} n = {n}: {x:.2f}" for e, n, x in design_ratio) + "; the "
-        "design's extra time: " + ", ".join(
-            f"{r['equation']} n = {r['n']}: {r['symfdi kalman.design']['time'] - r['scipy']['time']:.3g} s"
-            for r in out if "time" in r["symfdi kalman.design"]) + ". "
-        "The solve inside the design is scipy's; the design adds the existence checks (two "
-        "PBH tests: each one eigendecomposition with certified bounds, "
-        "`symfdi.analysis.observability.eigenvector_bounds`, plus an SVD only for modes the "
-        "bound leaves open) and the report (residual; condition estimate from one Schur form "
-        "of A − L C and one Sylvester solve, CARE, or one Stein solve, DARE). These are "
-        "O(n³) with a smaller constant than the QZ of scipy's 2n × 2n pencil, so the ratio "
-        "falls towards 1 as n grows; at small n it is the fixed Python cost of the checks "
-        "(a few ms).",
+        + ", ".join(f"{e} n = {n}: {x:.2f}" for e, n, x in design_ratio)
+        + "; the design's time minus scipy's: " + extra + ".",
+        ("- slower than scipy: " + ", ".join(f"{e} n = {n} ({x:.2f})" for e, n, x in slow)
+         + ". There the SLICOT solve itself is a fraction of scipy's (the `slycot` row), "
+         "and the difference is the fixed Python cost of the design's checks and report "
+         "(two PBH tests on an eigendecomposition with certified bounds, "
+         "`symfdi.analysis.observability.eigenvector_bounds`; the residual; one Schur form "
+         "of A − L C with a Sylvester / Stein solve for the condition estimate), about 1 ms "
+         "in all." if slow else "- the whole design is no slower than scipy's solve alone "
+         "at every n."),
         f"- reported residual and condition estimate: {len(reported)} of {len(out)} designs.",
     ])
     return sec
