@@ -164,6 +164,7 @@ class Section:
     text: str = ""
     data: dict = field(default_factory=dict)
     seconds: float = 0.0
+    env: str = ""          # cores and BLAS threads as the section started (run.py)
 
 
 def random_stable_plant(n: int, seed: int = 0, *, name: str, unknown_input: bool = False):
