@@ -13,7 +13,6 @@ invariant zeros generically).
 
 from __future__ import annotations
 
-import os
 import time
 
 import numpy as np
@@ -26,16 +25,6 @@ KINDS = (("smo-walcott-zak", {"kind": "smo-walcott-zak", "speedup": 1}),
          ("smo-tan-edwards", {"kind": "smo-tan-edwards"}))
 SOLVERS = ("CLARABEL", "SCS")
 SCS_TIME_LIMIT_S = 60.0   # SCS's own time limit (default max_iters = 100 000 can take minutes)
-
-
-#: (kind, solver, n) points that do not fit the sequential run: Walcott–Żak with
-#: Clarabel at n = 60 takes 380–450 s (its 2n × 2n disk LMI), more than the
-#: rest of this section.  run.py starts them in a child process on a core of
-#: their own at the beginning of the run (:func:`start_background`); :func:`run`
-#: collects them.
-BACKGROUND = (("smo-walcott-zak", "CLARABEL", 60),)
-#: The child is stopped (and the point reported as not finished) after this long.
-BACKGROUND_TIMEOUT_S = 700.0
 
 
 def plant(n: int, seed: int = 0):
@@ -112,85 +101,6 @@ def _one(mod, opts, pl, solver):
     return out
 
 
-def _kind_options(kind: str) -> dict:
-    return dict(KINDS)[kind]
-
-
-def _background_main(conn, cpus) -> None:
-    """The child of :func:`start_background`: one core, BLAS on one thread,
-    the points of ``BACKGROUND`` one after the other, each result sent back."""
-    os.sched_setaffinity(0, cpus)
-    from threadpoolctl import threadpool_limits
-
-    from symfdi.observers import smo_tan_edwards, smo_walcott_zak  # (loads scipy's BLAS)
-    mods = {"smo-walcott-zak": smo_walcott_zak, "smo-tan-edwards": smo_tan_edwards}
-    with threadpool_limits(1):
-        for kind, solver, n in BACKGROUND:
-            r = _one(mods[kind], _kind_options(kind), plant(n), solver)
-            conn.send({"n": n, "kind": kind, "solver": solver, **r, "background": True})
-    conn.close()
-
-
-class Background:
-    """The child process of :func:`start_background` and the cores it split."""
-
-    def __init__(self, proc, conn, main_cpus, child_cpus, all_cpus, limits):
-        self.proc, self.conn = proc, conn
-        self.main_cpus, self.child_cpus, self.all_cpus = main_cpus, child_cpus, all_cpus
-        self.limits = limits
-        self.t0 = time.perf_counter()
-        self.results: dict[tuple, dict] = {}
-        self.restored = False
-
-    def collect(self) -> dict[tuple, dict]:
-        """Wait for the child (up to ``BACKGROUND_TIMEOUT_S`` after its start),
-        give this process all its cores back and return the results by
-        ``(kind, solver, n)``."""
-        while len(self.results) < len(BACKGROUND):
-            left = BACKGROUND_TIMEOUT_S - (time.perf_counter() - self.t0)
-            if left <= 0 or not self.conn.poll(left):
-                break
-            try:
-                r = self.conn.recv()
-            except EOFError:
-                break
-            self.results[(r["kind"], r["solver"], r["n"])] = r
-        if self.proc.is_alive():
-            self.proc.terminate()
-        self.proc.join()
-        self.restore()
-        return self.results
-
-    def restore(self) -> None:
-        if not self.restored:
-            os.sched_setaffinity(0, self.all_cpus)
-            self.limits.restore_original_limits()
-            self.restored = True
-
-
-def start_background() -> Background | None:
-    """Start the ``BACKGROUND`` points in a forked child pinned to the last
-    usable core; this process keeps the others, with BLAS on one thread per
-    call, until :meth:`Background.collect`.  ``None`` on a machine with one
-    usable core (the points then run in the sequential loop)."""
-    import multiprocessing
-
-    import scipy.linalg  # noqa: F401 - load every BLAS of the run before limiting them
-    import slycot  # noqa: F401
-    from threadpoolctl import threadpool_limits
-
-    cpus = sorted(os.sched_getaffinity(0))
-    if len(cpus) < 2 or not BACKGROUND:
-        return None
-    ctx = multiprocessing.get_context("fork")
-    parent, child = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_background_main, args=(child, cpus[-1:]), daemon=True)
-    proc.start()
-    child.close()
-    os.sched_setaffinity(0, cpus[:-1])
-    return Background(proc, parent, cpus[:-1], cpus[-1:], cpus, threadpool_limits(1))
-
-
 def _wz_variants(n: int) -> dict:
     """The Walcott–Żak program built two ways: P in the dense
     Frobenius-orthonormal basis of {Nᵀ P E = 0} (the first version of the
@@ -264,7 +174,7 @@ def _outcome(err: str | None) -> str:
     return err[:80]
 
 
-def run(deadline: float | None = None, background: Background | None = None) -> Section:
+def run(deadline: float | None = None) -> Section:
     sec = Section("LMI designs (Walcott–Żak, Tan–Edwards): Clarabel vs SCS")
     try:
         from symfdi.observers import smo_tan_edwards, smo_walcott_zak
@@ -281,9 +191,6 @@ def run(deadline: float | None = None, background: Background | None = None) -> 
         for kind, opts in KINDS:
             for solver in SOLVERS:
                 key = (kind, solver)
-                if background is not None and (kind, solver, n) in BACKGROUND:
-                    res.append({"n": n, "kind": kind, "solver": solver, "pending": True})
-                    continue
                 if key in stopped:
                     res.append({"n": n, "kind": kind, "solver": solver, "skipped": stopped[key]})
                     continue
@@ -313,25 +220,13 @@ def run(deadline: float | None = None, background: Background | None = None) -> 
                 res.append(r)
                 print(f"  lmi {kind} {solver} n={n}: {r['time']:.3g}s "
                       f"{'ok' if not r['error'] else r['error'][:60]}", flush=True)
-    if background is not None:
-        got = background.collect()
-        for i, r in enumerate(res):
-            if r.get("pending"):
-                k = (r["kind"], r["solver"], r["n"])
-                res[i] = got.get(k) or {
-                    "n": r["n"], "kind": r["kind"], "solver": r["solver"],
-                    "skipped": f"not finished in the background within "
-                               f"{BACKGROUND_TIMEOUT_S:.0f} s"}
-                if k in got:
-                    print(f"  lmi {r['kind']} {r['solver']} n={r['n']} (background): "
-                          f"{res[i]['time']:.3g}s", flush=True)
     sec.data["rows"] = res
     rows = []
     for r in res:
         if "skipped" in r:
             rows.append([r["n"], r["kind"], r["solver"], f"not run: {r['skipped']}"] + [""] * 8)
             continue
-        ok = _outcome(r["error"]) + (" (background, own core)" if r.get("background") else "")
+        ok = _outcome(r["error"])
         rows.append([r["n"], r["kind"], r["solver"], fmt(r["time"]), fmt(r["build_and_checks"]),
                      fmt(r["compile"]), fmt(r["solver_time"]), ok,
                      fmt(r.get("lyapunov_max_eig"), ".2e"), fmt(r.get("decay_rate"), ".3g"),
@@ -380,13 +275,7 @@ def run(deadline: float | None = None, background: Background | None = None) -> 
         "(`compilation_time`, summed over the attempts); the solver's own time; the "
         "outcome; the achieved margins recomputed from the recovered matrices "
         "(λmax(A₀ᵀP + PA₀) < 0 required, decay rate −max Re eig(A₀), κ(P)); the number of "
-        "scalar variables of the first attempt."
-        + (f" Marked *background*: {', '.join(f'{k} with {sv} at n = {n}' for k, sv, n in BACKGROUND)}"
-           " is longer than the rest of the section, so it ran in a child process started "
-           "at the beginning of the benchmark run, pinned to one core, while this process "
-           "ran §1–§4 on the other; both used BLAS on one thread per call until this "
-           "section collected the result (`bench_lmi.start_background`)."
-           if any(r.get("background") for r in res) else ""),
+        "scalar variables of the first attempt.",
         "",
         table(["n", "kind", "solver", "time [s]", "build + checks [s]", "canonicalization [s]",
                "solver [s]", "outcome", "λmax(A₀ᵀP+PA₀)", "decay rate", "κ(P)", "variables"],

@@ -22,7 +22,9 @@ NS = (10, 20, 40, 100, 200)
 SCIPY_MAX_N = 100          # scipy at n = 200 would take hours (O(n⁵) per sweep)
 SCIPY_ONCE_FROM = 100      # measured once (no repeats) from this n on
 SCIPY_CAP_S = 240.0        # wall-clock cap of the single scipy call at n = 100
-GROWTH_40_100 = 56.0       # scipy time(n=100) / time(n=40) on a quiet machine (140 s / 2.5 s)
+# scipy time(n=100) / time(n=40): 15.7 s / 1.06 s with one BLAS thread per call (the run's
+# setting); 140 s / 2.5 s with OpenBLAS's default two threads on a 2-core machine
+GROWTH_40_100 = 15.0
 
 
 def _judge(A, B, K, poles):
@@ -213,7 +215,9 @@ def run() -> Section:
         "own eigenvector matrix (symfdi `Placement.kappa`, scipy `result.X`). Times are "
         "the best of several calls; scipy at n = 100 is called once, with default "
         "settings (maxiter = 30) as a user would, in a forked copy of this process "
-        f"capped at {SCIPY_CAP_S:.0f} s (≈ 140 s on a quiet 2-core machine).",
+        f"capped at {SCIPY_CAP_S:.0f} s (about 16 s with one BLAS thread per call, as in "
+        "this run; 140–183 s in earlier runs with OpenBLAS's default of two threads per "
+        "call on this 2-core machine).",
         "",
         table(hdr, rows),
         "",

@@ -15,10 +15,11 @@ Sections (in this order; each tolerates a missing module and writes
 
 All numbers are measured in this one process (the CLI section times fresh
 subprocesses from here), on this machine, whose description heads the file.
-The one exception is ``bench_lmi.BACKGROUND`` (Walcott–Żak with Clarabel at
-n = 60, longer than the rest of §4): it runs in a child process pinned to the
-last core from the start, while the sections run on the other cores with
-BLAS on one thread per call, until §4 collects it.
+BLAS runs on one thread per call for the whole run (``BLAS_THREADS``): on a
+2-core machine OpenBLAS's default of one thread per core made scipy's
+``place_poles`` at n = 100 take 140–183 s instead of 16 s and its CARE solve
+at n = 100 0.15 s instead of 0.055 s, so the default would flatter every
+ratio against scipy.  ``BLAS_THREADS = None`` keeps the default.
 The run is sized to finish in under 15 minutes on 2 cores: scipy's
 place_poles at n = 100 (minutes) is called once, and sections after it skip
 optional parts when the deadline (``TOTAL_BUDGET_S``) comes near.
@@ -43,11 +44,13 @@ from benchmarks import _common  # noqa: E402
 from benchmarks._common import Section, machine, table  # noqa: E402
 
 TOTAL_BUDGET_S = 12.5 * 60
+#: BLAS threads per call for the run (threadpoolctl; None: the libraries' default).
+BLAS_THREADS: int | None = 1
 ORDER = ("placement", "riccati", "cli", "lmi", "montecarlo", "scaling")
 NUMBER = {"placement": 1, "cli": 2, "riccati": 3, "lmi": 4, "montecarlo": 5, "scaling": 6}
 
 
-def _section(name: str, start: float, lmi_rows, background=None):
+def _section(name: str, start: float, lmi_rows):
     deadline = start + TOTAL_BUDGET_S
     if name == "placement":
         from benchmarks import bench_placement as m
@@ -61,7 +64,7 @@ def _section(name: str, start: float, lmi_rows, background=None):
     if name == "lmi":
         from benchmarks import bench_lmi as m
         # leave room for the Monte-Carlo and scaling sections
-        return m.run(deadline=deadline - 150, background=background)
+        return m.run(deadline=deadline - 150)
     if name == "montecarlo":
         from benchmarks import bench_montecarlo as m
         return m.run(deadline=deadline - 60)
@@ -73,7 +76,7 @@ def _section(name: str, start: float, lmi_rows, background=None):
 
 def _cpu_env() -> str:
     """The cores this process may use and the BLAS threads per call, as the
-    section starts (§1–§4 share the machine with bench_lmi's background child)."""
+    section starts."""
     cores = sorted(os.sched_getaffinity(0))
     try:
         from threadpoolctl import threadpool_info
@@ -82,6 +85,17 @@ def _cpu_env() -> str:
         threads = []
     blas = ("BLAS " + "/".join(map(str, threads)) + " thread(s) per call") if threads else ""
     return f"cores {','.join(map(str, cores))}" + (f", {blas}" if blas else "")
+
+
+def _limit_blas():
+    """Every BLAS of the run (numpy's, scipy's, slycot's) on ``BLAS_THREADS``
+    threads; returns the threadpoolctl limiter (or None)."""
+    if BLAS_THREADS is None:
+        return None
+    import scipy.linalg  # noqa: F401 - load the libraries before limiting them
+    import slycot  # noqa: F401
+    from threadpoolctl import threadpool_limits
+    return threadpool_limits(BLAS_THREADS, user_api="blas")
 
 
 def _mark(ok) -> str:
@@ -119,8 +133,8 @@ def _summary(sections: dict[str, Section], total: float | None = None) -> str:
             lo, hi = min(x for *_, x in ratios), max(x for *_, x in ratios)
             big = [x for _, n, x in ratios if n == max(m for _, m, _ in ratios)]
             rows.append(["3 Riccati", f"kalman.design (checks + report) / scipy solve: "
-                         f"{lo:.2f} … {hi:.2f}, {max(big):.2f} at the largest n (target ≤ 1"
-                         + ("; gap explained in §3)" if hi > 1.0 else ")"), _mark(hi <= 1.0)])
+                         f"{lo:.2f} … {hi:.2f}, {max(big):.2f} at the largest n (target ≤ 1; "
+                         "gap explained in §3)", _mark(hi <= 1.0)])
     lmi = sections.get("lmi")
     if lmi and lmi.data.get("rows"):
         res = lmi.data["rows"]
@@ -165,27 +179,18 @@ def main(argv=None) -> int:
     info = machine()
     sections: dict[str, Section] = {}
     lmi_rows = None
-    background = None
-    if "lmi" in names:
-        from benchmarks import bench_lmi
-        background = bench_lmi.start_background()
-        if background is not None:
-            print(f"[{time.perf_counter() - start:6.1f}s] lmi background points "
-                  f"{bench_lmi.BACKGROUND} on cpu {background.child_cpus}; sections on "
-                  f"cpu {background.main_cpus} until §4 collects them", flush=True)
+    limits = _limit_blas()
     for name in names:
         t0 = time.perf_counter()
         env = _cpu_env()
         print(f"[{t0 - start:6.1f}s] {name} ({env}) ...", flush=True)
         try:
-            sec = _section(name, start, lmi_rows, background)
+            sec = _section(name, start, lmi_rows)
         except ModuleNotFoundError as exc:
             sec = Section(name, f"not measured: module missing ({exc.name})")
         except Exception as exc:   # noqa: BLE001 - a broken section must not lose the others
             sec = Section(name, f"not measured: {type(exc).__name__}: {exc}\n\n```\n"
                                 f"{traceback.format_exc()[-2000:]}\n```")
-        if name == "lmi" and background is not None:
-            background.restore()        # also after a broken section
         sec.seconds = time.perf_counter() - t0
         sec.env = env
         sections[name] = sec
@@ -193,6 +198,8 @@ def main(argv=None) -> int:
             lmi_rows = sec.data.get("rows")
         print(f"[{time.perf_counter() - start:6.1f}s] {name} done in {sec.seconds:.1f}s",
               flush=True)
+    if limits is not None:
+        limits.restore_original_limits()
     total = time.perf_counter() - start
     write(sections, info, total, names)
     print(f"wrote {_common.OUT_DIR / 'RESULTS.md'} in {total:.0f} s")
@@ -204,10 +211,14 @@ def write(sections, info, total, names):
           "Generated by `python benchmarks/run.py` (`make bench`) on "
           f"{datetime.now(timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}; total run time "
           f"{total:.0f} s. Every number below was measured in this one run, in one process "
-          "(the CLI section times fresh subprocesses from it; one LMI point of §4 ran in a "
-          "child process on a core of its own, see there), on the machine described here, "
+          "(the CLI section times fresh subprocesses from it), on the machine described here, "
           "so the ratios compare like with like. Absolute times depend on the machine and "
-          "its load; the ratios are what the targets are about.", "",
+          "its load; the ratios are what the targets are about. "
+          + (f"BLAS (numpy's, scipy's and slycot's OpenBLAS) ran on {BLAS_THREADS} thread(s) "
+             "per call for every solver: with the default of one thread per core, scipy's "
+             "place_poles and Riccati solvers were 3–12× slower on this 2-core machine "
+             "(benchmarks/run.py docstring), which would flatter every ratio against them."
+             if BLAS_THREADS is not None else ""), "",
           "## Machine", "",
           table(["", ""], [[k, v] for k, v in info.items()]), ""]
     summ = _summary(sections, total if len(names) == len(ORDER) else None)
@@ -215,9 +226,8 @@ def write(sections, info, total, names):
         md += ["## Summary", "", summ, ""]
     for name in sorted(names, key=NUMBER.get):
         sec = sections[name]
-        env = sec.env
         md += [f"## {NUMBER[name]}. {sec.title}", "",
-               f"*(section time {sec.seconds:.0f} s{'; ' + env if env else ''})*", "",
+               f"*(section time {sec.seconds:.0f} s{'; ' + sec.env if sec.env else ''})*", "",
                sec.text, ""]
     out = _common.OUT_DIR
     plots = [(f, alt) for f, alt in (("placement.png", "placement time and accuracy"),
