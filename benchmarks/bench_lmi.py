@@ -24,7 +24,7 @@ CAP_S = 120.0     # a (kind, solver) predicted slower than this at the next n is
 KINDS = (("smo-walcott-zak", {"kind": "smo-walcott-zak", "speedup": 1}),
          ("smo-tan-edwards", {"kind": "smo-tan-edwards"}))
 SOLVERS = ("CLARABEL", "SCS")
-SCS_TIME_LIMIT_S = 60.0   # SCS's own time limit (default max_iters = 100 000 can take minutes)
+SCS_TIME_LIMIT_S = 120.0  # SCS's own time limit (default max_iters = 100 000 can take minutes)
 
 
 def plant(n: int, seed: int = 0):
@@ -146,6 +146,41 @@ def _wz_variants(n: int) -> dict:
     return out
 
 
+def _disk_share(n: int) -> dict:
+    """The Walcott–Żak program (symmetric P with the equality, data as
+    constants, Clarabel) with and without its 2n × 2n disk LMI: the disk is
+    the largest PSD cone, and Clarabel's KKT system carries a dense block of
+    its svec size, n(2n + 1), coupled to every variable."""
+    import cvxpy as cp
+
+    from symfdi.observers import _lmi
+    from symfdi.observers import canonical as cn
+    from symfdi.observers import smo_walcott_zak as wz
+
+    pl = plant(n)
+    A, C, E = pl.A, pl.C, pl.E_f
+    alpha, radius, _ = wz.region(A, np.zeros(0), {"speedup": 1})
+    p = C.shape[0]
+    Nc = cn.output_coordinates(C)[1][:, :n - p]
+    eps = 1e-6 * max(1.0, float(np.linalg.norm(A, 2)))
+    out = {}
+    for label, r in (("with the disk", radius), ("without the disk", None)):
+        Y, t = cp.Variable((n, p)), cp.Variable()
+        P = cp.Variable((n, n), symmetric=True)
+        cons = [P >> np.eye(n), P << t * np.eye(n), Nc.T @ P @ E == 0]
+        cons += _lmi.region_constraints(P, Y, A, C, alpha=alpha, radius=r, eps=eps)
+        prob = cp.Problem(_lmi.gain_objective(t, Y, A), cons)
+        try:
+            prob.solve(solver="CLARABEL")
+            status = str(prob.status)
+        except cp.error.SolverError:
+            status = "solver_error"
+        st = prob.solver_stats
+        out[label] = {"solver": getattr(st, "solve_time", None),
+                      "iterations": getattr(st, "num_iters", None), "status": status}
+    return out
+
+
 def _scs_settings() -> str:
     """The SCS attempts of ``_lmi.SOLVER_SETTINGS`` as text (if the module has them)."""
     from symfdi.observers import _lmi
@@ -249,6 +284,20 @@ def run(deadline: float | None = None) -> Section:
             break
         variants[n] = _wz_variants(n)
     sec.data["wz_variants"] = variants
+    disk = {}
+    for n in (20, 30):
+        if deadline is not None and time.perf_counter() > deadline:
+            break
+        disk[n] = _disk_share(n)
+    sec.data["disk_share"] = disk
+    disk_rows = []
+    for n, d in disk.items():
+        w, wo = d["with the disk"], d["without the disk"]
+        per = [x["solver"] / x["iterations"] if x["solver"] and x["iterations"] else None
+               for x in (w, wo)]
+        disk_rows.append([n, fmt(w["solver"]), w["iterations"], fmt(per[0]), fmt(wo["solver"]),
+                          wo["iterations"], fmt(per[1]), f"{w['status']} / {wo['status']}",
+                          n * (2 * n + 1), n * (n + 1) // 2])
     repeat_rows = []
     for n in (5, 10, 20):
         if deadline is not None and time.perf_counter() > deadline:
@@ -298,6 +347,16 @@ def run(deadline: float | None = None) -> Section:
         "",
         table(["n", "P parametrization", "build [s]", "canonicalization [s]", "solver [s]",
                "status"], var_rows),
+        "",
+        "Where Walcott–Żak's Clarabel time goes: the same program with and without its "
+        "2n × 2n disk LMI (Clarabel, data as constants). The disk is the largest PSD cone "
+        "(svec size n(2n + 1) against n(n + 1)/2 for each of the other three), and "
+        "Clarabel's KKT system holds a dense block of that size coupled to every variable, "
+        "factored at each iteration; this is what puts n = 60 over the run's cap:",
+        "",
+        table(["n", "with disk: solver [s]", "iterations", "s / iteration",
+               "without: solver [s]", "iterations", "s / iteration", "status",
+               "disk svec size", "other cones' svec size"], disk_rows),
         "",
         "A second design of the same shape (n, p, q) re-uses the cached DPP problem of "
         "`_lmi.program` (n ≤ `_lmi.CACHE_MAX_N`): one plant designed twice, Clarabel, "
