@@ -20,7 +20,8 @@ import numpy as np
 from benchmarks._common import Section, fmt, loglog_slope, random_stable_plant, table
 
 NS = (5, 10, 20, 30, 40, 60)
-CAP_S = 120.0     # a (kind, solver) predicted slower than this at the next n is not run
+CAP_S = 120.0     # a (kind, solver) predicted slower than this at the next n is not run ...
+SAFETY = 1.25     # ... unless SAFETY × the prediction still ends before run()'s hard_deadline
 KINDS = (("smo-walcott-zak", {"kind": "smo-walcott-zak", "speedup": 1}),
          ("smo-tan-edwards", {"kind": "smo-tan-edwards"}))
 SOLVERS = ("CLARABEL", "SCS")
@@ -209,7 +210,11 @@ def _outcome(err: str | None) -> str:
     return err[:80]
 
 
-def run(deadline: float | None = None) -> Section:
+def run(deadline: float | None = None, hard_deadline: float | None = None) -> Section:
+    """The section.  ``deadline``: after it, no new point and no optional table;
+    ``hard_deadline``: a point predicted over ``CAP_S`` still runs when
+    ``SAFETY`` × its prediction ends before it (run.py: 60 s before the run's
+    15 minutes, leaving the Monte-Carlo and scaling sections their time)."""
     sec = Section("LMI designs (Walcott–Żak, Tan–Edwards): Clarabel vs SCS")
     try:
         from symfdi.observers import smo_tan_edwards, smo_walcott_zak
@@ -219,65 +224,7 @@ def run(deadline: float | None = None) -> Section:
         return sec
     mods = {"smo-walcott-zak": smo_walcott_zak, "smo-tan-edwards": smo_tan_edwards}
     _one(smo_tan_edwards, KINDS[1][1], plant(5), "CLARABEL")   # warm-up: imports, first calls
-    res = []
-    stopped = {}
-    for n in NS:
-        pl = plant(n)
-        for kind, opts in KINDS:
-            for solver in SOLVERS:
-                key = (kind, solver)
-                if key in stopped:
-                    res.append({"n": n, "kind": kind, "solver": solver, "skipped": stopped[key]})
-                    continue
-                if deadline is not None and time.perf_counter() > deadline:
-                    stopped[key] = "time budget of the benchmark run spent"
-                    res.append({"n": n, "kind": kind, "solver": solver, "skipped": stopped[key]})
-                    continue
-                done = [q for q in res if (q["kind"], q["solver"]) == key and "time" in q]
-                pts = [(q["n"], q["time"]) for q in done]
-                if solver == "SCS" and len(done) >= 2 and all(q["error"] for q in done[-2:]):
-                    # SCS time is bounded by its time limit, not by a power of n: stop after
-                    # two failed sizes instead of extrapolating
-                    stopped[key] = (f"failed at n = {done[-2]['n']} and {done[-1]['n']} "
-                                    "(see above)")
-                    res.append({"n": n, "kind": kind, "solver": solver, "skipped": stopped[key]})
-                    continue
-                if pts and solver != "SCS":
-                    slope = max(3.0, loglog_slope(*zip(*pts[-2:])) if len(pts) > 1 else 3.0)
-                    guess = pts[-1][1] * (n / pts[-1][0]) ** slope
-                    if guess > CAP_S:
-                        stopped[key] = (f"predicted {guess:.0f} s from {pts[-1][1]:.1f} s at "
-                                        f"n = {pts[-1][0]} (slope {slope:.1f}; cap {CAP_S:.0f} s)")
-                        res.append({"n": n, "kind": kind, "solver": solver,
-                                    "skipped": stopped[key]})
-                        continue
-                r = {"n": n, "kind": kind, "solver": solver, **_one(mods[kind], opts, pl, solver)}
-                res.append(r)
-                print(f"  lmi {kind} {solver} n={n}: {r['time']:.3g}s "
-                      f"{'ok' if not r['error'] else r['error'][:60]}", flush=True)
-    sec.data["rows"] = res
-    rows = []
-    for r in res:
-        if "skipped" in r:
-            rows.append([r["n"], r["kind"], r["solver"], f"not run: {r['skipped']}"] + [""] * 8)
-            continue
-        ok = _outcome(r["error"])
-        rows.append([r["n"], r["kind"], r["solver"], fmt(r["time"]), fmt(r["build_and_checks"]),
-                     fmt(r["compile"]), fmt(r["solver_time"]), ok,
-                     fmt(r.get("lyapunov_max_eig"), ".2e"), fmt(r.get("decay_rate"), ".3g"),
-                     fmt(r.get("P_cond"), ".3g"), str(r["size"].get("variables", ""))])
-    slopes = []
-    for kind, _ in KINDS:
-        for solver in SOLVERS:
-            pts = [(r["n"], r["time"]) for r in res if r["kind"] == kind
-                   and r["solver"] == solver and "time" in r and not r["error"]]
-            if len(pts) >= 2:
-                slopes.append([kind, solver, fmt(loglog_slope(*zip(*pts)), ".2f"),
-                               ", ".join(str(n) for n, _ in pts)])
-    share = [r["compile"] / r["time"] for r in res if "time" in r and r["time"] > 0]
-    big = [r for r in res if "time" in r and r["time"] > 1.0]
-    dom = [r for r in big if r["compile"] + r["build_and_checks"] > r["solver_time"]]
-    sec.data["slopes"] = slopes
+    # the smaller tables first: the last point of the main loop may use the run's remaining time
     variants = {}
     for n in (10, 20):
         if deadline is not None and time.perf_counter() > deadline:
@@ -312,6 +259,79 @@ def run(deadline: float | None = None) -> Section:
             repeat_rows.append([n, kind, fmt(a["time"]), fmt(a["compile"]), fmt(b["time"]),
                                 fmt(b["compile"]), _outcome(b["error"])])
     sec.data["repeat_rows"] = repeat_rows
+    res = []
+    stopped = {}
+    last: dict[tuple, float] = {}
+    for n in NS:
+        pl = plant(n)
+        # cheapest first (by the time at the previous n), so that a point that needs the
+        # run's remaining time comes last
+        pairs = sorted(((kind, opts, solver) for kind, opts in KINDS for solver in SOLVERS),
+                       key=lambda x: last.get((x[0], x[2]), 0.0))
+        for kind, opts, solver in pairs:
+                key = (kind, solver)
+                if key in stopped:
+                    res.append({"n": n, "kind": kind, "solver": solver, "skipped": stopped[key]})
+                    continue
+                if deadline is not None and time.perf_counter() > deadline:
+                    stopped[key] = "time budget of the benchmark run spent"
+                    res.append({"n": n, "kind": kind, "solver": solver, "skipped": stopped[key]})
+                    continue
+                done = [q for q in res if (q["kind"], q["solver"]) == key and "time" in q]
+                pts = [(q["n"], q["time"]) for q in done]
+                if solver == "SCS" and len(done) >= 2 and all(q["error"] for q in done[-2:]):
+                    # SCS time is bounded by its time limit, not by a power of n: stop after
+                    # two failed sizes instead of extrapolating
+                    stopped[key] = (f"failed at n = {done[-2]['n']} and {done[-1]['n']} "
+                                    "(see above)")
+                    res.append({"n": n, "kind": kind, "solver": solver, "skipped": stopped[key]})
+                    continue
+                if pts and solver != "SCS":
+                    slope = max(3.0, loglog_slope(*zip(*pts[-2:])) if len(pts) > 1 else 3.0)
+                    guess = pts[-1][1] * (n / pts[-1][0]) ** slope
+                    fits = hard_deadline is not None and \
+                        time.perf_counter() + SAFETY * guess <= hard_deadline
+                    if guess > CAP_S and not fits:
+                        stopped[key] = (f"predicted {guess:.0f} s from {pts[-1][1]:.1f} s at "
+                                        f"n = {pts[-1][0]} (slope {slope:.1f}; over the cap of "
+                                        f"{CAP_S:.0f} s, and {SAFETY:g} × that would end past "
+                                        "the run's 15 minutes)")
+                        res.append({"n": n, "kind": kind, "solver": solver,
+                                    "skipped": stopped[key]})
+                        continue
+                r = {"n": n, "kind": kind, "solver": solver, **_one(mods[kind], opts, pl, solver)}
+                if pts and solver != "SCS" and guess > CAP_S:
+                    r["predicted"] = guess
+                last[key] = r["time"]
+                res.append(r)
+                print(f"  lmi {kind} {solver} n={n}: {r['time']:.3g}s "
+                      f"{'ok' if not r['error'] else r['error'][:60]}", flush=True)
+    order = {(k, sv): i for i, (k, sv) in enumerate((k, sv) for k, _ in KINDS for sv in SOLVERS)}
+    res.sort(key=lambda r: (r["n"], order[(r["kind"], r["solver"])]))
+    sec.data["rows"] = res
+    rows = []
+    for r in res:
+        if "skipped" in r:
+            rows.append([r["n"], r["kind"], r["solver"], f"not run: {r['skipped']}"] + [""] * 8)
+            continue
+        ok = _outcome(r["error"]) + (f" (predicted {r['predicted']:.0f} s: over the cap, run "
+                                     "in the run's remaining time)" if r.get("predicted") else "")
+        rows.append([r["n"], r["kind"], r["solver"], fmt(r["time"]), fmt(r["build_and_checks"]),
+                     fmt(r["compile"]), fmt(r["solver_time"]), ok,
+                     fmt(r.get("lyapunov_max_eig"), ".2e"), fmt(r.get("decay_rate"), ".3g"),
+                     fmt(r.get("P_cond"), ".3g"), str(r["size"].get("variables", ""))])
+    slopes = []
+    for kind, _ in KINDS:
+        for solver in SOLVERS:
+            pts = [(r["n"], r["time"]) for r in res if r["kind"] == kind
+                   and r["solver"] == solver and "time" in r and not r["error"]]
+            if len(pts) >= 2:
+                slopes.append([kind, solver, fmt(loglog_slope(*zip(*pts)), ".2f"),
+                               ", ".join(str(n) for n, _ in pts)])
+    share = [r["compile"] / r["time"] for r in res if "time" in r and r["time"] > 0]
+    big = [r for r in res if "time" in r and r["time"] > 1.0]
+    dom = [r for r in big if r["compile"] + r["build_and_checks"] > r["solver_time"]]
+    sec.data["slopes"] = slopes
     var_rows = [[n, how, fmt(v["build"]), fmt(v["compile"]), fmt(v["solver"]), v["status"]]
                 for n, d in variants.items() for how, v in d.items()]
     sec.text = "\n".join([

@@ -44,6 +44,9 @@ from benchmarks import _common  # noqa: E402
 from benchmarks._common import Section, machine, table  # noqa: E402
 
 TOTAL_BUDGET_S = 12.5 * 60
+#: The acceptance limit of the whole run, and what the sections after §4 need of it.
+RUN_LIMIT_S = 15 * 60
+AFTER_LMI_S = 60
 #: BLAS threads per call for the run (threadpoolctl; None: the libraries' default).
 BLAS_THREADS: int | None = 1
 ORDER = ("placement", "riccati", "cli", "lmi", "montecarlo", "scaling")
@@ -64,7 +67,7 @@ def _section(name: str, start: float, lmi_rows):
     if name == "lmi":
         from benchmarks import bench_lmi as m
         # leave room for the Monte-Carlo and scaling sections
-        return m.run(deadline=deadline - 150)
+        return m.run(deadline=deadline - 150, hard_deadline=start + RUN_LIMIT_S - AFTER_LMI_S)
     if name == "montecarlo":
         from benchmarks import bench_montecarlo as m
         return m.run(deadline=deadline - 60)
