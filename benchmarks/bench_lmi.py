@@ -21,7 +21,11 @@ from benchmarks._common import Section, fmt, loglog_slope, random_stable_plant, 
 
 NS = (5, 10, 20, 30, 40, 60)
 CAP_S = 120.0     # a (kind, solver) predicted slower than this at the next n is not run ...
-SAFETY = 1.25     # ... unless SAFETY × the prediction still ends before run()'s hard_deadline
+# ... unless it would still end before run()'s hard_deadline when predicted at this slope:
+# Clarabel factors a dense KKT block of the largest PSD cone's svec size, ∝ n², in O(size³),
+# so O(n⁶) bounds the growth (Walcott–Żak 40 → 60: 47.5 s → 405 s, slope 5.3, while the
+# slope 30 → 40 was 3.5 and predicted 194 s)
+HARD_SLOPE = 6.0
 KINDS = (("smo-walcott-zak", {"kind": "smo-walcott-zak", "speedup": 1}),
          ("smo-tan-edwards", {"kind": "smo-tan-edwards"}))
 SOLVERS = ("CLARABEL", "SCS")
@@ -212,9 +216,9 @@ def _outcome(err: str | None) -> str:
 
 def run(deadline: float | None = None, hard_deadline: float | None = None) -> Section:
     """The section.  ``deadline``: after it, no new point and no optional table;
-    ``hard_deadline``: a point predicted over ``CAP_S`` still runs when
-    ``SAFETY`` × its prediction ends before it (run.py: 60 s before the run's
-    15 minutes, leaving the Monte-Carlo and scaling sections their time)."""
+    ``hard_deadline``: a point predicted over ``CAP_S`` still runs when even
+    its ``HARD_SLOPE`` prediction ends before it (run.py: 60 s before the
+    run's 15 minutes, leaving the Monte-Carlo and scaling sections their time)."""
     sec = Section("LMI designs (Walcott–Żak, Tan–Edwards): Clarabel vs SCS")
     try:
         from symfdi.observers import smo_tan_edwards, smo_walcott_zak
@@ -289,13 +293,15 @@ def run(deadline: float | None = None, hard_deadline: float | None = None) -> Se
                 if pts and solver != "SCS":
                     slope = max(3.0, loglog_slope(*zip(*pts[-2:])) if len(pts) > 1 else 3.0)
                     guess = pts[-1][1] * (n / pts[-1][0]) ** slope
+                    worst = pts[-1][1] * (n / pts[-1][0]) ** max(slope, HARD_SLOPE)
                     fits = hard_deadline is not None and \
-                        time.perf_counter() + SAFETY * guess <= hard_deadline
+                        time.perf_counter() + worst <= hard_deadline
                     if guess > CAP_S and not fits:
                         stopped[key] = (f"predicted {guess:.0f} s from {pts[-1][1]:.1f} s at "
                                         f"n = {pts[-1][0]} (slope {slope:.1f}; over the cap of "
-                                        f"{CAP_S:.0f} s, and {SAFETY:g} × that would end past "
-                                        "the run's 15 minutes)")
+                                        f"{CAP_S:.0f} s, and at slope {HARD_SLOPE:g} "
+                                        f"({worst:.0f} s) it would end past the run's "
+                                        "15 minutes)")
                         res.append({"n": n, "kind": kind, "solver": solver,
                                     "skipped": stopped[key]})
                         continue

@@ -70,10 +70,11 @@ def _section(name: str, start: float, lmi_rows):
         return m.run(deadline=deadline - 150, hard_deadline=start + RUN_LIMIT_S - AFTER_LMI_S)
     if name == "montecarlo":
         from benchmarks import bench_montecarlo as m
-        return m.run(deadline=deadline - 60)
+        return m.run(deadline=max(deadline - 60, start + RUN_LIMIT_S - AFTER_LMI_S + 10))
     if name == "scaling":
         from benchmarks import bench_scaling as m
-        return m.run(lmi_rows=lmi_rows, deadline=deadline)
+        return m.run(lmi_rows=lmi_rows,
+                     deadline=max(deadline, start + RUN_LIMIT_S - AFTER_LMI_S + 40))
     raise ValueError(name)
 
 
@@ -160,8 +161,9 @@ def _summary(sections: dict[str, Section], total: float | None = None) -> str:
                      "(target ≥ 20×)", _mark(x >= 20)])
     sc = sections.get("scaling")
     if sc and sc.data.get("times"):
-        slopes = sc.data.get("slopes", {})
-        missing = sc.data.get("missing", [])
+        slopes = {k: x for k, x in sc.data.get("slopes", {}).items() if x == x}   # not NaN
+        missing = list(sc.data.get("missing", [])) + [
+            k for k in sc.data.get("slopes", {}) if k not in slopes]
         rows.append(["6 scaling", f"{len(slopes)} kinds with a log–log slope, plotted "
                      f"(missing: {', '.join(missing) or 'none'})", _mark(not missing)])
     if total is not None:
