@@ -106,6 +106,20 @@ def _one(mod, opts, pl, solver):
     return out
 
 
+def _wz_data(n: int):
+    """The Walcott–Żak data of :func:`plant` ``(n)`` as the design builds its
+    program: ``A, C, E_f``, the region (``speedup = 1``), ``N_c`` and the margin."""
+    from symfdi.observers import canonical as cn
+    from symfdi.observers import smo_walcott_zak as wz
+
+    pl = plant(n)
+    A, C, E = pl.A, pl.C, pl.E_f
+    alpha, radius, _ = wz.region(A, np.zeros(0), {"speedup": 1})
+    Nc = cn.output_coordinates(C)[1][:, :n - C.shape[0]]
+    eps = 1e-6 * max(1.0, float(np.linalg.norm(A, 2)))
+    return A, C, E, alpha, radius, Nc, eps
+
+
 def _wz_variants(n: int) -> dict:
     """The Walcott–Żak program built two ways: P in the dense
     Frobenius-orthonormal basis of {Nᵀ P E = 0} (the first version of the
@@ -115,15 +129,9 @@ def _wz_variants(n: int) -> dict:
     import cvxpy as cp
 
     from symfdi.observers import _lmi
-    from symfdi.observers import canonical as cn
-    from symfdi.observers import smo_walcott_zak as wz
 
-    pl = plant(n)
-    A, C, E = pl.A, pl.C, pl.E_f
-    alpha, radius, _ = wz.region(A, np.zeros(0), {"speedup": 1})
+    A, C, E, alpha, radius, Nc, eps = _wz_data(n)
     p = C.shape[0]
-    Nc = cn.output_coordinates(C)[1][:, :n - p]
-    eps = 1e-6 * max(1.0, float(np.linalg.norm(A, 2)))
     out = {}
     for how in ("dense basis (the first version)", "symmetric Variable + equality"):
         t0 = time.perf_counter()
@@ -159,15 +167,9 @@ def _disk_share(n: int) -> dict:
     import cvxpy as cp
 
     from symfdi.observers import _lmi
-    from symfdi.observers import canonical as cn
-    from symfdi.observers import smo_walcott_zak as wz
 
-    pl = plant(n)
-    A, C, E = pl.A, pl.C, pl.E_f
-    alpha, radius, _ = wz.region(A, np.zeros(0), {"speedup": 1})
+    A, C, E, alpha, radius, Nc, eps = _wz_data(n)
     p = C.shape[0]
-    Nc = cn.output_coordinates(C)[1][:, :n - p]
-    eps = 1e-6 * max(1.0, float(np.linalg.norm(A, 2)))
     out = {}
     for label, r in (("with the disk", radius), ("without the disk", None)):
         Y, t = cp.Variable((n, p)), cp.Variable()

@@ -245,26 +245,37 @@ def _by_eigenvalue(res):
                             "lower_bound") if getattr(res, f) is not None})
 
 
-@settings(max_examples=10, deadline=None)
-@given(seed=seeds, n_o=st.integers(41, 70), n_u=st.integers(0, 4), p=st.integers(1, 6))
-def test_screened_pbh_decides_like_the_full_test(seed, n_o, n_u, p):
+def _hidden_modes(seed, n_o, n_u, p):
+    """(A, C) with n_u stable unobservable modes (repeated ones included)."""
     rng = np.random.default_rng(seed)
     fixed = stable_poles(rng, n_u, repeated=True, max_multiplicity=2) if n_u else []
     A, C, _ = unobservable_system(seed, n_o, fixed, p)
-    fast = pbh(A, C)
-    with screen_off():
-        full = pbh(A, C)
-    # the same eigenvalues, compared in one order (a fully certified result skips the Schur form)
+    return A, C, fixed
+
+
+def _assert_screen_agrees(fast, full):
+    """The screened test decides as the full one; certified values never exceed
+    the singular values the full test computes (compared in one order: a fully
+    certified result skips the Schur form)."""
     fast, full = _by_eigenvalue(fast), _by_eigenvalue(full)
     assert relative_error(fast.eigenvalues, full.eigenvalues) < 1e-8
     assert fast.lower_bound is not None and full.screened == 0
     assert np.array_equal(fast.unobservable, full.unobservable)
     assert relative_error(np.sort_complex(fast.modes), np.sort_complex(full.modes)) < 1e-8
-    if n_u:
-        assert relative_error(np.sort_complex(fast.modes), np.sort_complex(fixed)) < 1e-6
-    # certified values never exceed the singular value the full test computes
     lb = fast.lower_bound
     assert np.all(fast.sigma_min[lb] <= full.sigma_min[lb] * (1 + 1e-10) + 1e-13)
+    return full
+
+
+@settings(max_examples=10, deadline=None)
+@given(seed=seeds, n_o=st.integers(41, 70), n_u=st.integers(0, 4), p=st.integers(1, 6))
+def test_screened_pbh_decides_like_the_full_test(seed, n_o, n_u, p):
+    A, C, fixed = _hidden_modes(seed, n_o, n_u, p)
+    fast = pbh(A, C)
+    with screen_off():
+        _assert_screen_agrees(fast, pbh(A, C))
+    if n_u:
+        assert relative_error(np.sort_complex(fast.modes), np.sort_complex(fixed)) < 1e-6
     # a generic large system is mostly certified without its SVD
     if n_u == 0:
         assert fast.screened >= n_o // 2
@@ -303,16 +314,8 @@ def test_full_column_rank_output_certifies_every_mode():
 def test_screen_at_small_n_decides_like_the_svd_test(seed, n_o, n_u, p):
     # the decision-only conditions screen at every n (screen=True): same decision and
     # modes as one SVD per eigenvalue (screen=False), bounds never above the SVD values
-    rng = np.random.default_rng(seed)
-    fixed = stable_poles(rng, n_u, repeated=True, max_multiplicity=2) if n_u else []
-    A, C, _ = unobservable_system(seed, n_o, fixed, p)
-    fast = _by_eigenvalue(pbh(A, C, screen=True))
-    full = _by_eigenvalue(pbh(A, C, screen=False))
-    assert full.screened == 0
-    assert np.array_equal(fast.unobservable, full.unobservable)
-    assert relative_error(np.sort_complex(fast.modes), np.sort_complex(full.modes)) < 1e-8
-    lb = fast.lower_bound
-    assert np.all(fast.sigma_min[lb] <= full.sigma_min[lb] * (1 + 1e-10) + 1e-13)
+    A, C, _ = _hidden_modes(seed, n_o, n_u, p)
+    full = _assert_screen_agrees(pbh(A, C, screen=True), pbh(A, C, screen=False))
     assert detectable(A, C).holds == bool(np.all(obs.is_stable(full.modes, False)))
     # observable() keeps exact singular values below SCREEN_MIN_N
     assert pbh(A, C).screened == 0
