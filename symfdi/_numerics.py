@@ -139,9 +139,13 @@ def real_schur(A: np.ndarray):
 
 @functools.cache
 def _blas_controller():
+    """threadpoolctl's controller of the BLAS libraries loaded so far: built
+    once, after importing slycot, so that its OpenBLAS (loaded by a design's
+    first SLICOT call otherwise) is among them beside numpy's and scipy's."""
     try:
+        import slycot  # noqa: F401 - load its BLAS before the controller takes stock
         from threadpoolctl import ThreadpoolController
-    except ImportError:            # pragma: no cover - a core dependency
+    except ImportError:            # pragma: no cover - core dependencies
         return None
     return ThreadpoolController()
 

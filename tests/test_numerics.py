@@ -50,3 +50,19 @@ def test_single_blas_thread_leaves_small_problems_alone():
         assert _blas_threads() == before
     with single_blas_thread(SINGLE_THREAD_MIN_N):
         assert _blas_threads() == [1] * len(before)
+
+
+def test_single_blas_thread_covers_slycots_blas_even_when_loaded_later():
+    # a fresh process in which the first limit comes before any SLICOT call
+    import subprocess
+    import sys
+
+    code = ("from symfdi._numerics import single_blas_thread\n"
+            "from threadpoolctl import threadpool_info\n"
+            "with single_blas_thread():\n"
+            "    import slycot\n"
+            "    print(sorted({i['num_threads'] for i in threadpool_info() "
+            "if i['user_api'] == 'blas'}))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.strip()
+    assert out == "[1]"
