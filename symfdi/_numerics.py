@@ -150,7 +150,8 @@ def _blas_controller():
     return ThreadpoolController()
 
 
-#: Below this order OpenBLAS runs its calls on one thread anyway: no limit is set.
+#: Below this order no limit is set: for the Kalman design at n = 10, 20 and 40
+#: it gained nothing measurable and cost 30–70 µs.
 SINGLE_THREAD_MIN_N = 48
 
 
@@ -167,8 +168,8 @@ def single_blas_thread(n: int | None = None):
     and 0.034 s with one, on a 2-core machine (scipy's own solve also gains:
     5.6 s against 6.2 s at n = 400).  The previous limits are
     restored on exit (threadpoolctl).  With the problem order ``n`` below
-    ``SINGLE_THREAD_MIN_N`` nothing is changed (that costs 30 µs, a few % of
-    a design of that size).
+    ``SINGLE_THREAD_MIN_N`` nothing is changed; without ``n`` the limit is
+    always set (pole placement, whose sweeps are all small operations).
     """
     ctl = _blas_controller()
     if ctl is None or (n is not None and n < SINGLE_THREAD_MIN_N):

@@ -48,8 +48,9 @@ O(n⁴)–O(n⁵) of a textbook implementation:
    ``method`` then says so.  The error and κ(X) are always reported, never
    hidden: the caller decides whether they are good enough.
 
-Steps 1–5 run with one OpenBLAS thread (restored afterwards): every
-operation is small, and on a loaded 2-core machine BLAS threads made the
+Steps 1–5 run with one BLAS thread (:func:`symfdi._numerics.single_blas_thread`,
+restored afterwards): every operation is small (matrix–vector products and
+rank-one updates), and on a loaded 2-core machine BLAS threads made the
 sweeps 5–10 times slower (benchmarks/RESULTS.md, section 1).
 
 A repeated pole (multiplicity ≤ rank B) gets linearly independent
@@ -71,14 +72,11 @@ feedback parametrization", Proc. IEEE CACSD 2000, pp. 13–18.
 
 from __future__ import annotations
 
-import contextlib
-import ctypes
-import functools
 from dataclasses import dataclass
 
 import numpy as np
 
-from symfdi._numerics import EPS, rank_tol, relative_error
+from symfdi._numerics import EPS, rank_tol, relative_error, single_blas_thread
 from symfdi.errors import SpecError
 
 __all__ = ["Placement", "place", "DEFAULT_TOL", "FALLBACK_MAX_N"]
@@ -103,60 +101,6 @@ class Placement:
     kappa: float        # 2-norm condition number of the eigenvector matrix of A − B K
     method: str
     sweeps: int = 0     # KNV sweeps run (0: X was fixed, or another method)
-
-
-# ----------------------------------------------------------------------------
-# BLAS threads
-
-
-@functools.lru_cache(maxsize=1)
-def _openblas_thread_controls() -> tuple:
-    """(set, get) pairs of every OpenBLAS loaded in this process (Linux), else ()."""
-    try:
-        with open("/proc/self/maps") as fh:
-            paths = {ln.split()[-1] for ln in fh
-                     if "openblas" in ln.lower() and ".so" in ln.split()[-1]}
-    except OSError:
-        return ()
-    out = []
-    for path in sorted(paths):
-        try:
-            lib = ctypes.CDLL(path)
-        except OSError:
-            continue
-        for stem in ("scipy_openblas", "openblas"):
-            for suffix in ("64_", "_64_", ""):
-                set_ = getattr(lib, f"{stem}_set_num_threads{suffix}", None)
-                get_ = getattr(lib, f"{stem}_get_num_threads{suffix}", None)
-                if set_ is not None and get_ is not None:
-                    set_.argtypes, set_.restype, get_.restype = [ctypes.c_int], None, ctypes.c_int
-                    out.append((set_, get_))
-                    break
-            else:
-                continue
-            break
-    return tuple(out)
-
-
-@contextlib.contextmanager
-def _single_thread_blas():
-    """Run the block with one OpenBLAS thread, then restore the setting.
-
-    Every operation of the algorithm is small (matrix–vector products and
-    rank-one updates of an n × n matrix, n ≤ a few hundred), where threads
-    only add synchronization; on a loaded machine that synchronization made
-    the sweeps 5–10 times slower (benchmarks/RESULTS.md).  No-op when the
-    BLAS is not OpenBLAS.
-    """
-    ctl = _openblas_thread_controls()
-    old = [get() for _, get in ctl]
-    for set_, _ in ctl:
-        set_(1)
-    try:
-        yield
-    finally:
-        for (set_, _), k in zip(ctl, old):
-            set_(k)
 
 
 # ----------------------------------------------------------------------------
@@ -426,7 +370,7 @@ def place(A: np.ndarray, B: np.ndarray, poles, *, tol: float = DEFAULT_TOL,
     n, m = B.shape
     if n == 0:
         return Placement(np.zeros((m, 0)), p, p, 0.0, 1.0, "none")
-    with _single_thread_blas():
+    with single_blas_thread():
         K, kappa, done = _knv(A, B, real, pairs, max_sweeps=max_sweeps, stall=stall, seed=seed)
         achieved = np.linalg.eigvals(A - B @ K)
     err = relative_error(achieved, p)
