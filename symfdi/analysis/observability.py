@@ -20,12 +20,13 @@ the computed eigenvalue).
 
 Above ``SCREEN_MIN_N`` states (at every n in the conditions that report
 only the decision: detectable, controllable, stabilizable, no uncontrollable
-boundary mode) the n SVDs of the test (O(n⁴) in all) are screened first: one eigendecomposition gives a certified lower bound on
-σ_min at every eigenvalue (:func:`eigenvector_bounds`), and an eigenvalue
-whose bound exceeds ``SCREEN_FACTOR`` times the tolerance is observable
-without its SVD.  Only close, defective or weakly observable eigenvalues are
-tested, so the decision is the SVD test's and a well-separated spectrum
-costs O(n³) (detectability at n = 400: 0.29 s, against 15 s with one SVD per mode).
+boundary mode) the n SVDs of the test (O(n⁴) in all) are screened first:
+one eigendecomposition gives a certified lower bound on σ_min at every
+eigenvalue (:func:`eigenvector_bounds`), and an eigenvalue whose bound
+exceeds ``SCREEN_FACTOR`` times the tolerance is observable without its SVD.
+Only close, defective or weakly observable eigenvalues are tested, so the
+decision is the SVD test's and a well-separated spectrum costs O(n³)
+(detectability at n = 400: 0.29 s, against 15 s with one SVD per mode).
 When C has full column rank (p ≥ n, e.g. the Kalman noise input
 ``G Q^½ = I`` in the dual test) σ_n(C) bounds every pencil from below and
 no SVD of a pencil is needed.
@@ -260,20 +261,20 @@ def _pbh(A, C, tol, screen=None):
     AC = np.vstack([A, C])
     scale = norm2(AC)
     m = n + C.shape[0]
+
+    def tol_hi(lam):
+        # an upper bound on the tolerance at lambda (‖[A − lambda I; C]‖₂ ≤ scale + |lambda|)
+        return tol if tol is not None else n * m * EPS * (scale + np.abs(lam))
+
     if screen and C.shape[0] >= n:
         # C of full column rank: σ_min([A − lambda I; C]) ≥ σ_n(C) at every lambda
         s_C = float(np.linalg.svd(C, compute_uv=False)[n - 1])
-        t_hi = tol if tol is not None else n * m * EPS * (scale + float(np.max(np.abs(A).sum(1))))
-        # (the row-sum norm bounds every |lambda|)
+        t_hi = float(tol_hi(np.max(np.abs(A).sum(1))))   # the row-sum norm bounds every |lambda|
         if s_C > SCREEN_FACTOR * t_hi:
             w = _sorted(np.linalg.eigvals(A))
             return (PBHResult(w, np.full(n, s_C), np.zeros(n, dtype=bool), t_hi, w,
                               np.ones(n, dtype=bool)), None, None)
     norm_A = norm2(A)
-
-    def tol_hi(lam):
-        # an upper bound on the tolerance at lambda (‖[A − lambda I; C]‖₂ ≤ scale + |lambda|)
-        return tol if tol is not None else n * m * EPS * (scale + np.abs(lam))
 
     def certified(w, lower, clusters):
         """Per cluster: the bound clears the tolerance at every member and at
@@ -336,11 +337,8 @@ def _pbh(A, C, tol, screen=None):
             lam = lam2
         return best
 
-    # certified lower bounds at the Schur form's eigenvalues (large n)
-    if screen:
-        lower = away(w)
-    else:
-        lower = np.full(n, -np.inf)
+    # certified lower bounds at the Schur form's eigenvalues
+    lower = away(w) if screen else np.full(n, -np.inf)
 
     smin = np.empty(n)
     points = w.copy()
