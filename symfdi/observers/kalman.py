@@ -13,14 +13,15 @@ Steady state
 continuous
     P solves the CARE ``A P + P Aᵀ − P Cᵀ R⁻¹ C P + G Q Gᵀ = 0`` (the control
     Riccati equation of the dual pair, ``scipy.linalg.solve_continuous_are(Aᵀ,
-    Cᵀ, G Q Gᵀ, R)``; solved by SLICOT SB02MD), ``L = P Cᵀ R⁻¹``; the observer is that of the Luenberger
-    kind, ``x̂' = A x̂ + B u + L (y − C x̂ − D u)``.
+    Cᵀ, G Q Gᵀ, R)``; solved by SLICOT SB02MD), ``L = P Cᵀ R⁻¹``; the
+    observer is that of the Luenberger kind, ``x̂' = A x̂ + B u + L (y − C x̂
+    − D u)``.
 discrete
     P is the a-priori (predicted) covariance, solving the DARE
     ``P = A P Aᵀ − A P Cᵀ (C P Cᵀ + R)⁻¹ C P Aᵀ + G Q Gᵀ``
-    (``solve_discrete_are(Aᵀ, Cᵀ, G Q Gᵀ, R)``; solved by SLICOT SB02OD); ``K = P Cᵀ (C P Cᵀ + R)⁻¹``
-    is the measurement-update gain (Eq 4.29 at steady state) and ``L = A K``
-    the one-step predictor gain: ``x̂[k+1|k] = A x̂[k|k−1] + B u + L (y − C
+    (``solve_discrete_are(Aᵀ, Cᵀ, G Q Gᵀ, R)``; solved by SLICOT SB02OD);
+    ``K = P Cᵀ (C P Cᵀ + R)⁻¹`` is the measurement-update gain (Eq 4.29 at
+    steady state) and ``L = A K`` the one-step predictor gain: ``x̂[k+1|k] = A x̂[k|k−1] + B u + L (y − C
     x̂[k|k−1] − D u)``.
 
 Conditions: R > 0, Q ≥ 0, (A, C) detectable and (A, G Q^½) without
