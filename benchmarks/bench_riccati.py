@@ -182,9 +182,16 @@ def run(deadline: float | None = None) -> Section:
     sec.data["worst_design_residual"] = max(
         (r["symfdi kalman.design"]["residual"] for r in reported), default=None)
     slow = [(e, n, x) for e, n, x in design_ratio if x > 1.0]
+    # where the design is slower: its time beyond SLICOT's own solve (the slycot row)
+    slow_at = {(e, n) for e, n, _ in slow}
+    checks = ", ".join(
+        f"{r['equation']} n = {r['n']}: "
+        f"{r['symfdi kalman.design']['time'] - r['slycot']['time']:.2g} s"
+        for r in out if (r["equation"], r["n"]) in slow_at and "time" in r["slycot"])
     solvers = sorted({r["symfdi kalman.design"].get("solver") for r in reported})
     extra = ", ".join(
-        f"{r['equation']} n = {r['n']}: {r['symfdi kalman.design']['time'] - r['scipy']['time']:+.3g} s"
+        f"{r['equation']} n = {r['n']}: "
+        f"{r['symfdi kalman.design']['time'] - r['scipy']['time']:+.3g} s"
         for r in out if "time" in r["symfdi kalman.design"])
     sec.text = "\n".join([
         "Observer Riccati equations of a random plant (A random/√n, for the DARE scaled to "
@@ -212,11 +219,12 @@ def run(deadline: float | None = None) -> Section:
         + "; the design's time minus scipy's: " + extra + ".",
         ("- slower than scipy: " + ", ".join(f"{e} n = {n} ({x:.2f})" for e, n, x in slow)
          + ". There the SLICOT solve itself is a fraction of scipy's (the `slycot` row), "
-         "and the difference is the fixed Python cost of the design's checks and report "
+         "and the rest of the design's time is the fixed Python cost of its checks and report "
          "(two PBH tests on an eigendecomposition with certified bounds, "
          "`symfdi.analysis.observability.eigenvector_bounds`; the residual; one Schur form "
-         "of A − L C with a Sylvester / Stein solve for the condition estimate), about 1 ms "
-         "in all." if slow else "- the whole design is no slower than scipy's solve alone "
+         "of A − L C with a Sylvester / Stein solve for the condition estimate), design "
+         f"minus SLICOT's solve: {checks}."
+         if slow else "- the whole design is no slower than scipy's solve alone "
          "at every n."),
         f"- reported residual and condition estimate: {len(reported)} of {len(out)} designs.",
     ])
