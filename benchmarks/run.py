@@ -15,11 +15,11 @@ Sections (in this order; each tolerates a missing module and writes
 
 All numbers are measured in this one process (the CLI section times fresh
 subprocesses from here), on this machine, whose description heads the file.
-BLAS runs on one thread per call for the whole run (``BLAS_THREADS``): on a
+BLAS runs on one thread per call for the whole run (``ONE_BLAS_THREAD``): on a
 2-core machine OpenBLAS's default of one thread per core made scipy's
 ``place_poles`` at n = 100 take 140–183 s instead of 16 s and its CARE solve
 at n = 100 0.15 s instead of 0.055 s, so the default would flatter every
-ratio against scipy.  ``BLAS_THREADS = None`` keeps the default.
+ratio against scipy.  ``ONE_BLAS_THREAD = False`` keeps the default.
 The run is sized to finish in under 15 minutes on 2 cores: scipy's
 place_poles at n = 100 (minutes) is called once, and sections after it skip
 optional parts when the deadline (``TOTAL_BUDGET_S``) comes near.
@@ -27,6 +27,7 @@ optional parts when the deadline (``TOTAL_BUDGET_S``) comes near.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import sys
@@ -47,8 +48,9 @@ TOTAL_BUDGET_S = 12.5 * 60
 #: The acceptance limit of the whole run, and what the sections after §4 need of it.
 RUN_LIMIT_S = 15 * 60
 AFTER_LMI_S = 60
-#: BLAS threads per call for the run (threadpoolctl; None: the libraries' default).
-BLAS_THREADS: int | None = 1
+#: One BLAS thread per call for the whole run (symfdi._numerics.single_blas_thread);
+#: False keeps the libraries' default.
+ONE_BLAS_THREAD = True
 ORDER = ("placement", "riccati", "cli", "lmi", "montecarlo", "scaling")
 NUMBER = {"placement": 1, "cli": 2, "riccati": 3, "lmi": 4, "montecarlo": 5, "scaling": 6}
 
@@ -89,17 +91,6 @@ def _cpu_env() -> str:
         threads = []
     blas = ("BLAS " + "/".join(map(str, threads)) + " thread(s) per call") if threads else ""
     return f"cores {','.join(map(str, cores))}" + (f", {blas}" if blas else "")
-
-
-def _limit_blas():
-    """Every BLAS of the run (numpy's, scipy's, slycot's) on ``BLAS_THREADS``
-    threads; returns the threadpoolctl limiter (or None)."""
-    if BLAS_THREADS is None:
-        return None
-    import scipy.linalg  # noqa: F401 - load the libraries before limiting them
-    import slycot  # noqa: F401
-    from threadpoolctl import threadpool_limits
-    return threadpool_limits(BLAS_THREADS, user_api="blas")
 
 
 def _mark(ok) -> str:
@@ -183,8 +174,18 @@ def main(argv=None) -> int:
     start = time.perf_counter()
     info = machine()
     sections: dict[str, Section] = {}
+    from symfdi._numerics import single_blas_thread
+    with single_blas_thread() if ONE_BLAS_THREAD else contextlib.nullcontext():
+        _run_sections(names, start, sections)
+    total = time.perf_counter() - start
+    write(sections, info, total, names)
+    print(f"wrote {_common.OUT_DIR / 'RESULTS.md'} in {total:.0f} s")
+    return 0
+
+
+def _run_sections(names, start, sections) -> None:
+    """Run the sections in order into ``sections`` (§6 gets §4's rows)."""
     lmi_rows = None
-    limits = _limit_blas()
     for name in names:
         t0 = time.perf_counter()
         env = _cpu_env()
@@ -203,12 +204,6 @@ def main(argv=None) -> int:
             lmi_rows = sec.data.get("rows")
         print(f"[{time.perf_counter() - start:6.1f}s] {name} done in {sec.seconds:.1f}s",
               flush=True)
-    if limits is not None:
-        limits.restore_original_limits()
-    total = time.perf_counter() - start
-    write(sections, info, total, names)
-    print(f"wrote {_common.OUT_DIR / 'RESULTS.md'} in {total:.0f} s")
-    return 0
 
 
 def write(sections, info, total, names):
@@ -219,11 +214,11 @@ def write(sections, info, total, names):
           "(the CLI section times fresh subprocesses from it), on the machine described here, "
           "so the ratios compare like with like. Absolute times depend on the machine and "
           "its load; the ratios are what the targets are about. "
-          + (f"BLAS (numpy's, scipy's and slycot's OpenBLAS) ran on {BLAS_THREADS} thread(s) "
-             "per call for every solver: with the default of one thread per core, scipy's "
-             "place_poles and Riccati solvers were 3–12× slower on this 2-core machine "
-             "(benchmarks/run.py docstring), which would flatter every ratio against them."
-             if BLAS_THREADS is not None else ""), "",
+          + ("BLAS (numpy's, scipy's and slycot's OpenBLAS) ran on one thread per call for "
+             "every solver: with the default of one thread per core, scipy's place_poles and "
+             "Riccati solvers were 3–12× slower on this 2-core machine (benchmarks/run.py "
+             "docstring), which would flatter every ratio against them."
+             if ONE_BLAS_THREAD else ""), "",
           "## Machine", "",
           table(["", ""], [[k, v] for k, v in info.items()]), ""]
     summ = _summary(sections, total if len(names) == len(ORDER) else None)
