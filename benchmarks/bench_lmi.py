@@ -120,72 +120,53 @@ def _wz_data(n: int):
     return A, C, E, alpha, radius, Nc, eps
 
 
-def _wz_variants(n: int) -> dict:
-    """The Walcott–Żak program built two ways: P in the dense
-    Frobenius-orthonormal basis of {Nᵀ P E = 0} (the first version of the
-    design), and P a symmetric cvxpy Variable with the equality Nᵀ P E = 0 as
-    a constraint (as ``_lmi.program`` builds it now).  Same objective and
-    LMIs (``_lmi`` helpers), data as constants."""
+DENSE, EQUALITY, NO_DISK = ("dense basis (the first version)", "symmetric Variable + equality",
+                            "symmetric Variable + equality, no disk LMI")
+#: The Walcott–Żak program variants measured, and at which n: the two
+#: parametrizations of P (n = 10, 20), and the disk LMI's share (n = 20, 30).
+WZ_VARIANTS = ((10, DENSE), (10, EQUALITY), (20, DENSE), (20, EQUALITY), (20, NO_DISK),
+               (30, EQUALITY), (30, NO_DISK))
+
+
+def _wz_variant(n: int, how: str) -> dict:
+    """The Walcott–Żak program of :func:`plant` ``(n)``, data as constants,
+    solved by Clarabel, built as ``how``: P in the dense Frobenius-orthonormal
+    basis of {N_cᵀ P E = 0} (``DENSE``, the first version of the design), or
+    P a symmetric cvxpy Variable with N_cᵀ P E = 0 as a constraint
+    (``EQUALITY``, as ``_lmi.program`` builds it now), the latter also without
+    its 2n × 2n disk LMI (``NO_DISK``): the disk is the largest PSD cone, and
+    Clarabel's KKT system carries a dense block of its svec size, n(2n + 1),
+    coupled to every variable.  Same objective and LMIs otherwise (``_lmi``
+    helpers).  Returns build, canonicalization and solver times, iterations
+    and status."""
     import cvxpy as cp
 
     from symfdi.observers import _lmi
 
     A, C, E, alpha, radius, Nc, eps = _wz_data(n)
-    p = C.shape[0]
-    out = {}
-    for how in ("dense basis (the first version)", "symmetric Variable + equality"):
-        t0 = time.perf_counter()
-        Y, t = cp.Variable((n, p)), cp.Variable()
-        if how.startswith("dense"):
-            basis = _lmi.symmetric_basis(n, [(Nc.T, E)])
-            P = _lmi.affine_symmetric(cp.Variable(basis.shape[0]), basis)
-            extra = []
-        else:
-            P = cp.Variable((n, n), symmetric=True)
-            extra = [Nc.T @ P @ E == 0]
-        cons = [P >> np.eye(n), P << t * np.eye(n)] + extra
-        cons += _lmi.region_constraints(P, Y, A, C, alpha=alpha, radius=radius, eps=eps)
-        prob = cp.Problem(_lmi.gain_objective(t, Y, A), cons)
-        t_build = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        try:
-            prob.solve(solver="CLARABEL")
-            status = str(prob.status)
-        except cp.error.SolverError:
-            status = "solver_error"
-        out[how] = {"build": t_build, "compile": prob.compilation_time,
-                    "solver": getattr(prob.solver_stats, "solve_time", None),
-                    "total": time.perf_counter() - t0, "status": status}
-    return out
-
-
-def _disk_share(n: int) -> dict:
-    """The Walcott–Żak program (symmetric P with the equality, data as
-    constants, Clarabel) with and without its 2n × 2n disk LMI: the disk is
-    the largest PSD cone, and Clarabel's KKT system carries a dense block of
-    its svec size, n(2n + 1), coupled to every variable."""
-    import cvxpy as cp
-
-    from symfdi.observers import _lmi
-
-    A, C, E, alpha, radius, Nc, eps = _wz_data(n)
-    p = C.shape[0]
-    out = {}
-    for label, r in (("with the disk", radius), ("without the disk", None)):
-        Y, t = cp.Variable((n, p)), cp.Variable()
+    t0 = time.perf_counter()
+    Y, t = cp.Variable((n, C.shape[0])), cp.Variable()
+    if how == DENSE:
+        basis = _lmi.symmetric_basis(n, [(Nc.T, E)])
+        P = _lmi.affine_symmetric(cp.Variable(basis.shape[0]), basis)
+        extra = []
+    else:
         P = cp.Variable((n, n), symmetric=True)
-        cons = [P >> np.eye(n), P << t * np.eye(n), Nc.T @ P @ E == 0]
-        cons += _lmi.region_constraints(P, Y, A, C, alpha=alpha, radius=r, eps=eps)
-        prob = cp.Problem(_lmi.gain_objective(t, Y, A), cons)
-        try:
-            prob.solve(solver="CLARABEL")
-            status = str(prob.status)
-        except cp.error.SolverError:
-            status = "solver_error"
-        st = prob.solver_stats
-        out[label] = {"solver": getattr(st, "solve_time", None),
-                      "iterations": getattr(st, "num_iters", None), "status": status}
-    return out
+        extra = [Nc.T @ P @ E == 0]
+    cons = [P >> np.eye(n), P << t * np.eye(n)] + extra
+    cons += _lmi.region_constraints(P, Y, A, C, alpha=alpha,
+                                    radius=None if how == NO_DISK else radius, eps=eps)
+    prob = cp.Problem(_lmi.gain_objective(t, Y, A), cons)
+    t_build = time.perf_counter() - t0
+    try:
+        prob.solve(solver="CLARABEL")
+        status = str(prob.status)
+    except cp.error.SolverError:
+        status = "solver_error"
+    st = prob.solver_stats
+    return {"build": t_build, "compile": prob.compilation_time,
+            "solver": getattr(st, "solve_time", None),
+            "iterations": getattr(st, "num_iters", None), "status": status}
 
 
 def _scs_settings() -> str:
@@ -232,20 +213,16 @@ def run(deadline: float | None = None, hard_deadline: float | None = None) -> Se
     _one(smo_tan_edwards, KINDS[1][1], plant(5), "CLARABEL")   # warm-up: imports, first calls
     # the smaller tables first: the last point of the main loop may use the run's remaining time
     variants = {}
-    for n in (10, 20):
+    for n, how in WZ_VARIANTS:
         if deadline is not None and time.perf_counter() > deadline:
             break
-        variants[n] = _wz_variants(n)
-    sec.data["wz_variants"] = variants
-    disk = {}
-    for n in (20, 30):
-        if deadline is not None and time.perf_counter() > deadline:
-            break
-        disk[n] = _disk_share(n)
-    sec.data["disk_share"] = disk
+        variants[(n, how)] = _wz_variant(n, how)
+    sec.data["wz_variants"] = [{"n": n, "how": how, **v} for (n, how), v in variants.items()]
     disk_rows = []
-    for n, d in disk.items():
-        w, wo = d["with the disk"], d["without the disk"]
+    for n in sorted({n for n, how in variants if how == NO_DISK}):
+        w, wo = variants.get((n, EQUALITY)), variants[(n, NO_DISK)]
+        if w is None:
+            continue
         per = [x["solver"] / x["iterations"] if x["solver"] and x["iterations"] else None
                for x in (w, wo)]
         disk_rows.append([n, fmt(w["solver"]), w["iterations"], fmt(per[0]), fmt(wo["solver"]),
@@ -275,45 +252,45 @@ def run(deadline: float | None = None, hard_deadline: float | None = None) -> Se
         pairs = sorted(((kind, opts, solver) for kind, opts in KINDS for solver in SOLVERS),
                        key=lambda x: last.get((x[0], x[2]), 0.0))
         for kind, opts, solver in pairs:
-                key = (kind, solver)
-                if key in stopped:
-                    res.append({"n": n, "kind": kind, "solver": solver, "skipped": stopped[key]})
+            key = (kind, solver)
+            if key in stopped:
+                res.append({"n": n, "kind": kind, "solver": solver, "skipped": stopped[key]})
+                continue
+            if deadline is not None and time.perf_counter() > deadline:
+                stopped[key] = "time budget of the benchmark run spent"
+                res.append({"n": n, "kind": kind, "solver": solver, "skipped": stopped[key]})
+                continue
+            done = [q for q in res if (q["kind"], q["solver"]) == key and "time" in q]
+            pts = [(q["n"], q["time"]) for q in done]
+            if solver == "SCS" and len(done) >= 2 and all(q["error"] for q in done[-2:]):
+                # SCS time is bounded by its time limit, not by a power of n: stop after
+                # two failed sizes instead of extrapolating
+                stopped[key] = (f"failed at n = {done[-2]['n']} and {done[-1]['n']} "
+                                "(see above)")
+                res.append({"n": n, "kind": kind, "solver": solver, "skipped": stopped[key]})
+                continue
+            if pts and solver != "SCS":
+                slope = max(3.0, loglog_slope(*zip(*pts[-2:])) if len(pts) > 1 else 3.0)
+                guess = pts[-1][1] * (n / pts[-1][0]) ** slope
+                worst = pts[-1][1] * (n / pts[-1][0]) ** max(slope, HARD_SLOPE)
+                fits = hard_deadline is not None and \
+                    time.perf_counter() + worst <= hard_deadline
+                if guess > CAP_S and not fits:
+                    stopped[key] = (f"predicted {guess:.0f} s from {pts[-1][1]:.1f} s at "
+                                    f"n = {pts[-1][0]} (slope {slope:.1f}; over the cap of "
+                                    f"{CAP_S:.0f} s, and at slope {HARD_SLOPE:g} "
+                                    f"({worst:.0f} s) it would end past the run's "
+                                    "15 minutes)")
+                    res.append({"n": n, "kind": kind, "solver": solver,
+                                "skipped": stopped[key]})
                     continue
-                if deadline is not None and time.perf_counter() > deadline:
-                    stopped[key] = "time budget of the benchmark run spent"
-                    res.append({"n": n, "kind": kind, "solver": solver, "skipped": stopped[key]})
-                    continue
-                done = [q for q in res if (q["kind"], q["solver"]) == key and "time" in q]
-                pts = [(q["n"], q["time"]) for q in done]
-                if solver == "SCS" and len(done) >= 2 and all(q["error"] for q in done[-2:]):
-                    # SCS time is bounded by its time limit, not by a power of n: stop after
-                    # two failed sizes instead of extrapolating
-                    stopped[key] = (f"failed at n = {done[-2]['n']} and {done[-1]['n']} "
-                                    "(see above)")
-                    res.append({"n": n, "kind": kind, "solver": solver, "skipped": stopped[key]})
-                    continue
-                if pts and solver != "SCS":
-                    slope = max(3.0, loglog_slope(*zip(*pts[-2:])) if len(pts) > 1 else 3.0)
-                    guess = pts[-1][1] * (n / pts[-1][0]) ** slope
-                    worst = pts[-1][1] * (n / pts[-1][0]) ** max(slope, HARD_SLOPE)
-                    fits = hard_deadline is not None and \
-                        time.perf_counter() + worst <= hard_deadline
-                    if guess > CAP_S and not fits:
-                        stopped[key] = (f"predicted {guess:.0f} s from {pts[-1][1]:.1f} s at "
-                                        f"n = {pts[-1][0]} (slope {slope:.1f}; over the cap of "
-                                        f"{CAP_S:.0f} s, and at slope {HARD_SLOPE:g} "
-                                        f"({worst:.0f} s) it would end past the run's "
-                                        "15 minutes)")
-                        res.append({"n": n, "kind": kind, "solver": solver,
-                                    "skipped": stopped[key]})
-                        continue
-                r = {"n": n, "kind": kind, "solver": solver, **_one(mods[kind], opts, pl, solver)}
-                if pts and solver != "SCS" and guess > CAP_S:
-                    r["predicted"] = guess
-                last[key] = r["time"]
-                res.append(r)
-                print(f"  lmi {kind} {solver} n={n}: {r['time']:.3g}s "
-                      f"{'ok' if not r['error'] else r['error'][:60]}", flush=True)
+            r = {"n": n, "kind": kind, "solver": solver, **_one(mods[kind], opts, pl, solver)}
+            if pts and solver != "SCS" and guess > CAP_S:
+                r["predicted"] = guess
+            last[key] = r["time"]
+            res.append(r)
+            print(f"  lmi {kind} {solver} n={n}: {r['time']:.3g}s "
+                  f"{'ok' if not r['error'] else r['error'][:60]}", flush=True)
     order = {(k, sv): i for i, (k, sv) in enumerate((k, sv) for k, _ in KINDS for sv in SOLVERS)}
     res.sort(key=lambda r: (r["n"], order[(r["kind"], r["solver"])]))
     sec.data["rows"] = res
@@ -341,7 +318,7 @@ def run(deadline: float | None = None, hard_deadline: float | None = None) -> Se
     dom = [r for r in big if r["compile"] + r["build_and_checks"] > r["solver_time"]]
     sec.data["slopes"] = slopes
     var_rows = [[n, how, fmt(v["build"]), fmt(v["compile"]), fmt(v["solver"]), v["status"]]
-                for n, d in variants.items() for how, v in d.items()]
+                for (n, how), v in variants.items() if how != NO_DISK and (n, DENSE) in variants]
     sec.text = "\n".join([
         "Random stable plants, p = n/4 outputs (≥ 2), one actuator fault channel. SCS runs "
         f"with the design code's own settings{_scs_settings()} plus "
@@ -380,7 +357,7 @@ def run(deadline: float | None = None, hard_deadline: float | None = None) -> Se
         "2n × 2n disk LMI (Clarabel, data as constants). The disk is the largest PSD cone "
         "(svec size n(2n + 1) against n(n + 1)/2 for each of the other three), and "
         "Clarabel's KKT system holds a dense block of that size coupled to every variable, "
-        "factored at each iteration; this is what puts n = 60 over the run's cap:",
+        "factored at each iteration; this makes n = 60 the run's longest point:",
         "",
         table(["n", "with disk: solver [s]", "iterations", "s / iteration",
                "without: solver [s]", "iterations", "s / iteration", "status",
