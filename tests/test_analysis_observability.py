@@ -3,8 +3,6 @@ observable decomposition (symfdi.analysis.observability)."""
 
 from __future__ import annotations
 
-import contextlib
-
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -21,17 +19,6 @@ from tests.strategies import random_system, seeds, stable_poles, unobservable_sy
 
 slycot = pytest.importorskip("slycot")
 control = pytest.importorskip("control")
-
-
-@contextlib.contextmanager
-def screen_off():
-    """pbh without its eigenvector screen (every eigenvalue by an SVD)."""
-    old = obs.SCREEN_MIN_N
-    obs.SCREEN_MIN_N = 10 ** 9
-    try:
-        yield
-    finally:
-        obs.SCREEN_MIN_N = old
 
 
 def _check_decomposition(A, C, dec, n_o, fixed, tol_struct=1e-10):
@@ -272,8 +259,7 @@ def _assert_screen_agrees(fast, full):
 def test_screened_pbh_decides_like_the_full_test(seed, n_o, n_u, p):
     A, C, fixed = _hidden_modes(seed, n_o, n_u, p)
     fast = pbh(A, C)
-    with screen_off():
-        _assert_screen_agrees(fast, pbh(A, C))
+    _assert_screen_agrees(fast, pbh(A, C, screen=False))
     if n_u:
         assert relative_error(np.sort_complex(fast.modes), np.sort_complex(fixed)) < 1e-6
     # a generic large system is mostly certified without its SVD
