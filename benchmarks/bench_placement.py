@@ -5,7 +5,9 @@ Every method's gain is judged the same way: the achieved poles are
 ``eigvals(Aᵀ − Cᵀ K)``, the pole error is ``symfdi._numerics.relative_error``
 against the requested poles, κ(X) is the 2-norm condition number of the
 unit-column eigenvector matrix of the closed loop from ``numpy.linalg.eig``
-(method-independent; the poles are distinct), and ‖K‖ the 2-norm.
+(method-independent; the poles are distinct), ‖K‖ the 2-norm, and the
+conditioning floor max_j κ_j ε ‖A − B K‖₂ / max(1, |λ_j|) from the same eig
+(the error that the rounding of the verifying eig alone causes).
 """
 
 from __future__ import annotations
@@ -33,7 +35,36 @@ def _judge(A, B, K, poles):
     Acl = A - B @ K
     w, V = np.linalg.eig(Acl)
     return {"pole_error": relative_error(w, poles), "kappa": float(np.linalg.cond(V)),
-            "K_norm": float(np.linalg.norm(K, 2))}
+            "K_norm": float(np.linalg.norm(K, 2)), "floor": _floor(Acl, w, V)}
+
+
+def _floor(Acl, w, V):
+    """Conditioning floor max_j κ_j ε ‖A − B K‖₂ / max(1, |λ_j|) of a gain, κ_j the
+    eigenvalue condition numbers from ``numpy.linalg.eig`` (method-independent)."""
+    cond = np.linalg.norm(np.linalg.inv(V), axis=1) * np.linalg.norm(V, axis=0)
+    return float(np.max(cond / np.maximum(1.0, np.abs(w)))
+                 * np.finfo(float).eps * np.linalg.norm(Acl, 2))
+
+
+def _design_vs_sb01bd(n: int = 100, repeat: int = 7):
+    """The whole Luenberger design (``symfdi.design(..., "luenberger")`` with its
+    checks) against SB01BD's bare placement on the same (Aᵀ, Cᵀ), best of
+    ``repeat`` each, interleaved in this process."""
+    import symfdi
+    from symfdi.models.linear import LinearModel
+
+    A, C, poles = observer_problem(n)
+    plant = LinearModel.from_matrices(A, np.zeros((n, 1)), C, name=f"placement{n}")
+    spec = [float(z.real) if z.imag == 0 else [float(z.real), float(z.imag)] for z in poles]
+    td, ts, tp = [], [], []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for _ in range(repeat):
+            td.append(best_time(lambda: symfdi.design(plant, "luenberger", poles=spec),
+                                repeat=1)[0])
+            ts.append(best_time(lambda: _slycot(A.T, C.T, poles), repeat=1)[0])
+            tp.append(best_time(lambda: _symfdi(A.T, C.T, poles), repeat=1)[0])
+    return {"design": min(td), "place": min(tp), "sb01bd": min(ts)}
 
 
 def _symfdi(A, B, poles):
@@ -89,7 +120,7 @@ def _scipy_capped(A, B, poles, cap, predicted):
     proc.terminate()
     proc.join()
     return {"time": wall, "lower_bound": True, "pole_error": np.nan, "kappa": np.nan,
-            "K_norm": np.nan, "note": f"one call in a forked copy of this process, stopped at "
+            "K_norm": np.nan, "floor": np.nan, "note": f"one call in a forked copy of this process, stopped at "
                                       f"the cap of {cap:.0f} s ({predicted:.0f} s predicted "
                                       f"from n = 40 at this machine's load): a lower bound"}
 
@@ -103,7 +134,7 @@ def _robustness(cases: int = 40):
     from tests.strategies import random_system, stable_poles
 
     rows = {"symfdi": [], "scipy": [], "slycot": []}
-    kap, miss_kappa = [], []
+    kap, miss_kappa, vs_yt = [], [], []
     for seed in range(cases):
         rng = np.random.default_rng(10_000 + seed)
         n = int(rng.integers(4, 16))
@@ -117,6 +148,10 @@ def _robustness(cases: int = 40):
             r = scipy.signal.place_poles(A, B, poles)
         rows["scipy"].append(relative_error(np.linalg.eigvals(A - B @ r.gain_matrix), poles))
         kap.append(pl.kappa / np.linalg.cond(r.X))
+        own, yt = _judge(A, B, pl.K, poles), _judge(A, B, np.real(r.gain_matrix), poles)
+        # no worse than Yang–Tits up to its floor; within 10× its own floor
+        vs_yt.append((own["pole_error"] <= max(yt["pole_error"], yt["floor"]),
+                      own["pole_error"] <= 10 * own["floor"], own["pole_error"] / own["floor"]))
         if pl.pole_error > 1e-8:
             miss_kappa.append((pl.kappa, float(np.linalg.cond(r.X))))
         try:
@@ -124,7 +159,7 @@ def _robustness(cases: int = 40):
             rows["slycot"].append(relative_error(np.linalg.eigvals(A - B @ Kv), poles))
         except Exception:      # noqa: BLE001 - slycot refuses some repeated-pole cases
             rows["slycot"].append(np.inf)
-    return rows, np.array(kap), miss_kappa
+    return rows, np.array(kap), miss_kappa, vs_yt
 
 
 def run() -> Section:
@@ -136,7 +171,7 @@ def run() -> Section:
         row = {"n": n, "p": Bt.shape[1]}
         t, pl = best_time(lambda: _symfdi(At, Bt, poles), repeat=7, budget=3.0, min_repeat=3)
         row["symfdi"] = {"time": t, **_judge(At, Bt, pl.K, poles), "kappa_own": pl.kappa,
-                         "method": pl.method, "sweeps": pl.sweeps}
+                         "method": pl.method, "sweeps": pl.sweeps, "floor_own": pl.floor}
         if n <= SCIPY_MAX_N:
             once = n >= SCIPY_ONCE_FROM
             t40 = next((q["scipy"]["time"] for q in results if q["n"] == 40), None)
@@ -163,8 +198,8 @@ def run() -> Section:
                  if "scipy" in row else ""), flush=True)
     sec.data["observer_problem"] = results
 
-    hdr = ["n", "p", "method", "time [s]", "pole error", "κ(X) (eig)", "κ(X) (own X)", "‖K‖₂",
-           "speed-up vs scipy"]
+    hdr = ["n", "p", "method", "time [s]", "pole error", "floor (eig)", "≤ scipy's up to its "
+           "floor", "κ(X) (eig)", "κ(X) (own X)", "‖K‖₂", "speed-up vs scipy"]
     rows = []
     for r in results:
         ts = r.get("scipy", {}).get("time")
@@ -172,16 +207,22 @@ def run() -> Section:
             d = r.get(name)
             if d is None:
                 rows.append([r["n"], r["p"], name, "not run (hours: O(n⁵) per sweep)",
-                             "", "", "", "", ""])
+                             *[""] * 7])
                 continue
             if "error" in d:
-                rows.append([r["n"], r["p"], name, d["error"][:60], "", "", "", "", ""])
+                rows.append([r["n"], r["p"], name, d["error"][:60], *[""] * 7])
                 continue
+            yt = r.get("scipy", {})
+            if name == "scipy" or not np.isfinite(yt.get("pole_error", np.nan)):
+                up_to = ""
+            else:
+                up_to = "yes" if d["pole_error"] <= max(yt["pole_error"], yt["floor"]) else "no"
             su = ts / d["time"] if ts else None
             lb = r.get("scipy", {}).get("lower_bound")
             tcell = ("> " if d.get("lower_bound") else "") + fmt(d["time"])
             sucell = ("> " if lb and name != "scipy" else "") + fmt(su, ".3g")
             rows.append([r["n"], r["p"], name, tcell, fmt(d["pole_error"], ".1e"),
+                         fmt(d.get("floor"), ".1e"), up_to,
                          fmt(d["kappa"], ".2e"), fmt(d.get("kappa_own"), ".2e"),
                          fmt(d["K_norm"], ".3g"), sucell if name != "scipy" else "1"])
     r100 = next(r for r in results if r["n"] == 100)
@@ -197,9 +238,22 @@ def run() -> Section:
         (f"≥ 50× faster than scipy at n = 100 (measured {lb100}{ratio100:.0f}×)", ratio100 >= 50),
     ]
     sec.data["ratio_n100"] = ratio100
+    dv = _design_vs_sb01bd(100)
+    sec.data["design_vs_sb01bd_n100"] = dv
+    crit += [
+        (f"placement ≤ 2× SB01BD at n = 100 (best of 7, same process: {dv['place'] * 1e3:.1f} ms "
+         f"vs {dv['sb01bd'] * 1e3:.1f} ms, {dv['place'] / dv['sb01bd']:.2f}×)",
+         dv["place"] <= 2 * dv["sb01bd"]),
+        (f"whole Luenberger design with its checks ≤ 3× SB01BD at n = 100 "
+         f"({dv['design'] * 1e3:.1f} ms, {dv['design'] / dv['sb01bd']:.2f}×)",
+         dv["design"] <= 3 * dv["sb01bd"]),
+        ("κ(X) no worse than scipy's Yang–Tits on the benchmark problems (n ≤ 100)",
+         all(r["symfdi"]["kappa"] <= r["scipy"]["kappa"] for r in results
+             if np.isfinite(r.get("scipy", {}).get("kappa", np.nan)))),
+    ]
 
     t0 = time.perf_counter()
-    rob, kap, miss_kappa = _robustness()
+    rob, kap, miss_kappa, vs_yt = _robustness()
     t_rob = time.perf_counter() - t0
     rob_rows = [[name, f"{np.mean(np.asarray(v) <= 1e-8) * 100:.0f} %",
                  fmt(np.median(v), ".1e"), fmt(np.max(v), ".1e")] for name, v in rob.items()]
@@ -226,7 +280,7 @@ def run() -> Section:
         "",
         "Acceptance:",
         *[f"- {'✅' if ok else '❌'} {what}" for what, ok in crit],
-        f"- κ(X) symfdi / scipy on the benchmark problems: "
+        "- κ(X) symfdi / scipy on the benchmark problems: "
         + ", ".join(f"{x:.2f}" for x in kap_ratio) + " (≈ 1: speed not bought with a worse X)",
         "",
         f"Harder random systems ({len(kap)} draws, n = 4…15, m = 2…4, real/complex and "
@@ -241,7 +295,11 @@ def run() -> Section:
         table(["method", "≤ 1e-8", "median error", "worst error"], rob_rows),
         "",
         f"κ(X) symfdi / scipy on these draws: median {np.median(kap):.2f}, "
-        f"max {np.max(kap):.2f}.",
+        f"max {np.max(kap):.2f}; κ(X) ≤ scipy's on {int(np.sum(kap <= 1))} of {len(kap)}.",
+        f"Pole error no worse than scipy's up to scipy's floor on "
+        f"{sum(a for a, _, _ in vs_yt)} of {len(vs_yt)} draws; within 10× its own floor "
+        f"(from eig) on {sum(b for _, b, _ in vs_yt)} of {len(vs_yt)} (error / floor at most "
+        f"{max(c for _, _, c in vs_yt):.2g}).",
     ])
     sec.data["criteria"] = [(w, bool(ok)) for w, ok in crit]
     _plot(results)

@@ -184,7 +184,7 @@ def test_fields_backwards_compatible():
 
 # -- inner branches -------------------------------------------------------------
 def test_basis_fallback_when_shifted_A11_is_singular():
-    """A pole equal to an eigenvalue of A11 = U1ᵀ A U1 makes the batched
+    """A pole equal to an eigenvalue of A11 = U1ᵀ A U1 makes the triangular
     solve of Step 1 singular; the SVD basis takes over and is exact."""
     n, m = 5, 2
     rng = np.random.default_rng(4)
@@ -193,10 +193,11 @@ def test_basis_fallback_when_shifted_A11_is_singular():
     A[m:, m:][np.diag_indices(n - m)] = [-1.0, -2.0, -3.0]
     B = np.vstack([np.eye(m), np.zeros((n - m, m))])
     U, _, _ = np.linalg.svd(B)
-    U0, U1 = U[:, :m], U[:, m:]
+    U1 = U[:, m:]
     lam = np.array([-2.0])
     assert np.min(np.abs(np.linalg.eigvals(U1.T @ A @ U1) - lam[0])) < 1e-12
-    S = placement._bases(A, U0, U1, lam, float)[0]
+    F = placement._frame(A, U, m)
+    S = F.Q @ placement._bases(F, lam, float)[0]      # back from the coordinates Q
     assert np.allclose(S.T @ S, np.eye(m), atol=1e-12)
     assert np.linalg.norm(U1.T @ (A - lam[0] * np.eye(n)) @ S) < 1e-12
     poles = [-2.0, -1.0, -3.0, complex(-1, 1), complex(-1, -1)]
@@ -211,14 +212,14 @@ def test_scipy_fallback_when_inaccurate(monkeypatch):
     good = placement._knv
 
     def spoiled(*args, **kw):
-        K, kappa, done = good(*args, **kw)
-        return K + 1e-3, kappa, done
+        K, *rest = good(*args, **kw)
+        return (K + 1e-3, *rest)
 
     monkeypatch.setattr(placement, "_knv", spoiled)
-    pl = place(A, B, poles)
+    pl = place(A, B, poles, refine=0)      # without the correction of Step 6
     assert pl.method == "scipy-YT (fallback)"
     check_identity(A, B, poles, pl)
-    bad = place(A, B, poles, fallback=False)
+    bad = place(A, B, poles, fallback=False, refine=0)
     assert bad.method == "knv0-yt" and bad.pole_error > 1e-6
     assert relative_error(np.linalg.eigvals(A - B @ bad.K), poles) == pytest.approx(
         bad.pole_error, rel=1e-6)

@@ -18,15 +18,19 @@ O(n⁴)–O(n⁵) of a textbook implementation:
 
 1. B = U Σ Vᵀ (SVD), r = rank B, U = [U0 U1].  A closed-loop eigenvector
    x_j of λ_j lies in S_j = ker U1ᵀ(A − λ_j I), an r-dimensional subspace
-   (KNV Eq 2.9, Step A).  With x = U0 a + U1 b and A11 = U1ᵀ A U1,
-   A10 = U1ᵀ A U0 the condition reads (A11 − λ I) b = −A10 a, so S_j is the
-   range of [U0 − U1 (A11 − λ_j I)⁻¹ A10]: one batched LU solve for all
-   poles.  A pole for which that solve is inaccurate (λ_j close to an
-   eigenvalue of A11) gets its basis from the SVD of U1ᵀ(A − λ_j I) instead.
-   (Where λ_j is not an eigenvalue of A, S_j = range (A − λ_j I)⁻¹ B: the
-   subspaces of the Sylvester-equation parametrization A X − X Λ = B G,
-   K = G X⁻¹ ([Varga2000]); this basis does not invert A − λ_j I, so poles
-   at or near open-loop poles are no special case.)
+   (KNV Eq 2.9, Step A).  One real Schur form U1ᵀ A U1 = Z T Zᵀ serves every
+   pole: in the coordinates Q = [U0, U1 Z] (orthogonal; X is kept in them,
+   κ(X) is unchanged) x = (a, b) ∈ S_j ⇔ Â10 a + (T − λ_j I) b = 0 with
+   Â10 = Zᵀ U1ᵀ A U0, so S_j = range [I; W_j], (T − λ_j I) W_j = −Â10: one
+   triangular solve per pole on the complex triangular form T = Z2 T_c Z2ᴴ
+   (``rsf2csf``; O(n² r) per pole instead of a dense LU), then one batched QR.
+   A pole whose solve is singular or fails a residual probe (λ_j at or next
+   to an eigenvalue of U1ᵀ A U1) gets its basis from the SVD of
+   [Â10, T − λ_j I] instead.  (Where λ_j is not an eigenvalue of A,
+   S_j = range (A − λ_j I)⁻¹ B: the subspaces of the Sylvester-equation
+   parametrization A X − X Λ = B G, K = G X⁻¹ ([Varga2000]); this basis does
+   not invert A − λ_j I, so poles at or near open-loop poles are no special
+   case.)
 2. X starts from random (seeded, hence reproducible) unit vectors x_j ∈ S_j;
    a complex pair λ, λ̄ occupies two real columns u, v with x = u + i v
    (the real Schur-like form; κ of the real and of the complex X agree).
@@ -35,18 +39,29 @@ O(n⁴)–O(n⁵) of a textbook implementation:
    of X⁻¹ — which maximises |det X| over x_j.  Each complex pair (u, v) is
    replaced by the maximiser of |det X| over x ∈ S_j, the dominant
    eigenvector of a 2 × 2 problem ([Tits1996], §6.2, reduced from
-   r × r to 2 × 2).  X⁻¹ is kept current by Sherman–Morrison–Woodbury
-   rank-one / rank-two updates (O(n²) per column) and recomputed after each
-   sweep.  The sweeps stop when the Frobenius condition number
+   r × r to 2 × 2, solved in closed form).  X⁻¹ is kept current by
+   Sherman–Morrison–Woodbury rank-one / rank-two updates (O(n²) per column,
+   BLAS ``dger`` / ``dgemm`` in place) and recomputed after each sweep.  The sweeps stop when the Frobenius condition number
    ‖X‖_F ‖X⁻¹‖_F has not decreased by 1 % in ``stall`` sweeps; the best X
    seen is kept.
-4. K = V Σ⁻¹ U0ᵀ (A − X Λ X⁻¹) (KNV Eq 2.11), Λ real block diagonal.
+4. K = V Σ⁻¹ U0ᵀ (A − X Λ X⁻¹) (KNV Eq 2.11), Λ real block diagonal; with X
+   in the coordinates Q, U0ᵀ X is the first r rows of X.
 5. The achieved poles are the eigenvalues of A − B K, compared with the
-   requested ones (:func:`symfdi._numerics.relative_error`).  If the error
-   exceeds ``tol`` and n ≤ ``FALLBACK_MAX_N``, scipy's ``place_poles``
-   (Yang–Tits) is tried too and the more accurate gain is returned; its
-   ``method`` then says so.  The error and κ(X) are always reported, never
-   hidden: the caller decides whether they are good enough.
+   requested ones (:func:`symfdi._numerics.relative_error`).
+6. The conditioning floor max_j κ_j ε ‖A − B K‖₂ / max(1, |λ_j|) (κ_j the
+   condition number of pole j, from X and X⁻¹) bounds, to first order, the
+   error that the rounding of the verifying ``eigvals`` alone causes, for any
+   gain.  While the error is above the floor the gain is corrected from
+   eig(A − B K): a Newton step on each simple pole, the invariant-subspace
+   block correction on a repeated one (``_correction``), each step verified
+   and kept only if the error decreased.  Only an error above both ``tol``
+   and ``FLOOR_FACTOR`` × floor (n ≤ ``FALLBACK_MAX_N``) makes scipy's
+   ``place_poles`` (Yang–Tits, corrected the same way) be tried too; the more
+   accurate gain is returned and its ``method`` says so.  (An absolute
+   ``tol`` alone sent few-input problems with κ(X) ≈ 1e5–1e7, whose error
+   ≈ 1e-8 is the rounding of eig itself, to the fallback.)  The error, the
+   floor and κ(X) are always reported, never hidden: the caller decides
+   whether they are good enough.
 
 Steps 1–5 run with one BLAS thread (:func:`symfdi._numerics.single_blas_thread`,
 restored afterwards): every operation is small (matrix–vector products and
@@ -79,7 +94,8 @@ import numpy as np
 from symfdi._numerics import EPS, rank_tol, relative_error, single_blas_thread
 from symfdi.errors import SpecError
 
-__all__ = ["Placement", "place", "IllConditionedPlacement", "DEFAULT_TOL", "FALLBACK_MAX_N"]
+__all__ = ["Placement", "place", "IllConditionedPlacement", "DEFAULT_TOL", "FALLBACK_MAX_N",
+           "FLOOR_FACTOR"]
 
 #: Relative pole error above which scipy's Yang–Tits is tried as well.
 DEFAULT_TOL = 1e-8
@@ -118,6 +134,8 @@ class Placement:
     kappa: float        # 2-norm condition number of the eigenvector matrix of A − B K
     method: str
     sweeps: int = 0     # KNV sweeps run (0: X was fixed, or another method)
+    floor: float = float("nan")   # conditioning floor of pole_error (module Step 6)
+    refined: int = 0    # correction steps of Step 6 that were kept
 
 
 # ----------------------------------------------------------------------------
@@ -190,44 +208,130 @@ def _check_multiplicity(real, pairs, r):
 # Step 1: bases of the admissible subspaces S_j
 
 
-def _bases(A, U0, U1, lams, dtype):
-    """Orthonormal bases (k, n, r) of S_j = ker U1ᵀ(A − λ_j I) (module Step 1)."""
-    n, r = U0.shape
-    k = lams.size
+@dataclass(frozen=True, eq=False)
+class _Frame:
+    """Coordinates Q = [U0, U1 Z] of module Step 1 and what the bases need:
+    the real Schur form U1ᵀ A U1 = Z T Zᵀ, its complex triangular form
+    T = Z2 T_c Z2ᴴ (``scipy.linalg.rsf2csf``; Z2 is block diagonal, one Givens
+    rotation per 2 × 2 block) and Â10 = Zᵀ U1ᵀ A U0."""
+
+    Q: np.ndarray
+    T: np.ndarray
+    Tc: np.ndarray
+    Z2: np.ndarray
+    A10: np.ndarray
+
+
+def _frame(A, U, r):
+    import scipy.linalg
+
+    n = A.shape[0]
+    if r == n:
+        return _Frame(U, *(np.zeros((0, 0)),) * 3, np.zeros((0, r)))
+    U0, U1 = U[:, :r], U[:, r:]
+    T, Z = scipy.linalg.schur(U1.T @ A @ U1, output="real")
+    Tc, Zc = scipy.linalg.rsf2csf(T, Z)
+    Q = np.concatenate([U0, U1 @ Z], axis=1)
+    return _Frame(Q, T, Tc, Z.T @ Zc, Q[:, r:].T @ A @ U0)
+
+
+def _bases(F: _Frame, lams, dtype):
+    """Orthonormal bases (k, n, r), in the coordinates Q, of S_j (module Step 1).
+
+    In these coordinates x ∈ S_j ⇔ Â10 a + (T − λ_j I) b = 0 for x = (a, b), so
+    S_j = range [I; W_j] with (T − λ_j I) W_j = −Â10, solved as the triangular
+    system (T_c − λ_j I) Z2ᴴ W_j = −Z2ᴴ Â10 (``ztrtrs``, O(n² r) per pole instead
+    of a dense LU).  A pole whose solve is singular or fails the residual
+    probe gets its basis from the SVD of [Â10, T − λ_j I] instead."""
+    from scipy.linalg.lapack import ztrtrs
+
+    m, r = F.A10.shape
+    n, k = m + r, lams.size
     if k == 0:
         return np.zeros((0, n, r), dtype)
-    if r == n:
-        return np.broadcast_to(U0.astype(dtype), (k, n, r)).copy()
-    A11 = U1.T @ A @ U1
-    A10 = U1.T @ A @ U0
-    M = A11.astype(dtype)[None] - lams[:, None, None] * np.eye(n - r)[None]
-    rhs = np.broadcast_to(-A10.astype(dtype), (k, n - r, r))
+    if m == 0:
+        return np.broadcast_to(np.eye(r, dtype=dtype), (k, r, r)).copy()
+    C = F.Z2.conj().T @ (-F.A10)
+    W = np.empty((k, m, r), complex)
+    ok = np.ones(k, dtype=bool)
+    d = np.diag_indices(m)
+    Tc = F.Tc.copy()
     with np.errstate(all="ignore"):
-        try:
-            Bb = np.linalg.solve(M, rhs)
-        except np.linalg.LinAlgError:      # an exactly singular shifted A11
-            Bb = np.full((k, n - r, r), np.nan, dtype)
-        S = np.linalg.qr(U0[None] + U1[None] @ Bb)[0]
-    # residual check: ‖U1ᵀ(A − λ I) S‖ against the backward-error level
-    U1A, U1T = U1.T @ A, U1.T
-    with np.errstate(all="ignore"):
-        res = np.linalg.norm(U1A[None] @ S - lams[:, None, None] * (U1T[None] @ S), axis=(1, 2))
-    level = 1e3 * n * EPS * (np.linalg.norm(A) + np.abs(lams))
-    for j in np.flatnonzero(~(res <= level)):
-        Mj = U1A - lams[j] * U1T
-        _, _, Vh = np.linalg.svd(Mj)
-        S[j] = Vh[n - r:].conj().T
+        for j, lam in enumerate(lams):
+            Tc[d] = F.Tc[d] - lam
+            W[j], info = ztrtrs(Tc, C)
+            ok[j] = info == 0
+        W = F.Z2[None] @ W
+        if dtype is float:
+            W = W.real
+        M = np.concatenate([np.broadcast_to(np.eye(r, dtype=W.dtype), (k, r, r)), W], axis=1)
+        M[~(ok & np.all(np.isfinite(M), axis=(1, 2)))] = 0.0
+        S = np.linalg.qr(M)[0]
+        # residual probe ‖Â10 a + (T − λ I) b‖ for (a, b) = S_j g, one random g
+        g = np.random.default_rng(0).standard_normal(r)
+        x = S @ g
+        res = np.abs(x[:, :r] @ F.A10.T + x[:, r:] @ F.T.T - lams[:, None] * x[:, r:])
+        res = np.linalg.norm(res, axis=1) / np.linalg.norm(x, axis=1)
+    level = 1e3 * n * EPS * (np.linalg.norm(F.T) + np.linalg.norm(F.A10) + np.abs(lams))
+    for j in np.flatnonzero(~(ok & (res <= level))):
+        S[j] = _svd_basis(F, lams[j])
     return S
+
+
+def _svd_basis(F: _Frame, lam):
+    """Orthonormal basis of ker [Â10, T − λ I] from its SVD (the dense fallback)."""
+    m = F.T.shape[0]
+    return np.linalg.svd(np.concatenate([F.A10, F.T - lam * np.eye(m)], axis=1))[2][m:].conj().T
 
 
 # ----------------------------------------------------------------------------
 # Steps 2-3: KNV method 0 / Tits-Yang complex pair sweeps
 
 
+def _pair_vector(R, Sv, S):
+    """The unit x = u + i v ∈ range S maximising |det X| over the pair (u, v)
+    ([Tits1996] §6.2), with the rows R (2 × n) of X⁻¹ spanning the complement
+    of the other columns; ``None`` where that complement is degenerate.
+    ``Sv`` is S viewed as a real n × 2r array (for one real product).
+
+    With y1, y2 an orthonormal basis of span R (Gram–Schmidt) and
+    w_k = y_kᵀ S, the determinant is Im(conj(z1) z2) for z = W a, x = S a: the
+    dominant eigenvector z of the 2 × 2 matrix J (W Wᴴ), J = [[0, 1], [−1, 0]]/2i,
+    in closed form (real eigenvalues: J and W Wᴴ are Hermitian, W Wᴴ ⪰ 0).
+    """
+    (pp, pq), (_, qq) = (R @ R.T).tolist()
+    P = (R @ Sv).view(complex)                  # rows pᵀS, qᵀS
+    if not pp > 0:
+        return None
+    n_p = pp ** 0.5
+    t = pq / n_p                                # y1ᵀ q
+    n_q2 = qq - t * t
+    if not n_q2 > 1e-30 * qq:
+        return None
+    n_q = n_q2 ** 0.5
+    w1 = P[0] / n_p
+    w2 = (P[1] - t * w1) / n_q
+    m11, m22 = float(np.vdot(w1, w1).real), float(np.vdot(w2, w2).real)
+    m12 = complex(np.vdot(w2, w1))
+    # J M = [[m21, m22], [−m11, −m12]] / 2i: trace −Im m12, det −(m11 m22 − |m12|²)/4
+    half = -m12.imag / 2
+    root = (half * half + max(m11 * m22 - abs(m12) ** 2, 0.0) / 4) ** 0.5
+    lam = half + root if half >= 0 else half - root
+    g11, g12, g21, g22 = m12.conjugate() / 2j, m22 / 2j, -m11 / 2j, -m12 / 2j
+    z1, z2 = g12, lam - g11
+    if abs(lam - g22) ** 2 + abs(g21) ** 2 > abs(z1) ** 2 + abs(z2) ** 2:
+        z1, z2 = lam - g22, g21
+    x = S @ (w1.conj() * z1 + w2.conj() * z2)
+    nx = np.linalg.norm(x)
+    return x / nx if nx > 0 else None
+
+
 def _sweeps(X, cols, max_sweeps, stall):
     """Improve X in place (module Step 3); return (best X, sweeps run)."""
+    from scipy.linalg.blas import dgemm, dger
+
     try:
-        Xi = np.linalg.inv(X)
+        Xi = np.asfortranarray(np.linalg.inv(X))
     except np.linalg.LinAlgError:
         return X, 0
     best_k, best_X, since = np.linalg.norm(X) * np.linalg.norm(Xi), X.copy(), 0
@@ -245,29 +349,25 @@ def _sweeps(X, cols, max_sweeps, stall):
                 den = 1.0 + w[c]
                 if not abs(den) > 1e-300:
                     continue
-                Xi -= np.outer(w / den, Xi[c])
+                Xi = dger(-1.0 / den, w, Xi[c], a=Xi, overwrite_a=True)   # rank-one, in place
                 X[:, c] = x
             else:
                 # complement of the other n − 2 columns: span of rows c, c+1 of X⁻¹
-                Y = np.linalg.qr(Xi[c:c + 2].T)[0]
-                W = Y.T @ S                                   # 2 × r
-                ev, V = np.linalg.eig(_J2 @ (W @ W.conj().T))
-                z = V[:, int(np.argmax(np.abs(ev)))]
-                x = S @ (W.conj().T @ z)
-                nx = np.linalg.norm(x)
-                if not nx > 0:
+                x = _pair_vector(Xi[c:c + 2], S.view(float), S)
+                if x is None:
                     continue
-                x /= nx
-                D = np.stack([x.real, x.imag], 1) - X[:, c:c + 2]
-                W2 = Xi @ D
-                Cm = W2[c:c + 2] + np.eye(2)
-                try:
-                    Xi -= W2 @ np.linalg.solve(Cm, Xi[c:c + 2])
-                except np.linalg.LinAlgError:
+                uv = x.view(float).reshape(-1, 2)            # columns u, v
+                W2 = Xi @ (uv - X[:, c:c + 2])
+                (a, b), (e, d) = W2[c:c + 2].tolist()
+                a, d = a + 1.0, d + 1.0
+                det = a * d - b * e
+                if not abs(det) > 1e-300:
                     continue
-                X[:, c], X[:, c + 1] = x.real, x.imag
+                Xi = dgemm(-1.0 / det, W2, np.array([[d, -b], [-e, a]]) @ Xi[c:c + 2],
+                           beta=1.0, c=Xi, overwrite_c=True)                # rank-two
+                X[:, c:c + 2] = uv
         try:
-            Xi = np.linalg.inv(X)
+            Xi = np.asfortranarray(np.linalg.inv(X))
         except np.linalg.LinAlgError:
             break
         kf = np.linalg.norm(X) * np.linalg.norm(Xi)
@@ -291,12 +391,12 @@ def _knv(A, B, real, pairs, *, max_sweeps, stall, seed):
     if r == 0:
         raise SpecError("B is zero: no pole can be moved", key="B")
     _check_multiplicity(real, pairs, r)
-    U0, U1 = U[:, :r], U[:, r:]
-    # one basis per distinct pole
+    # one basis per distinct pole; X in the coordinates Q of Step 1 (κ is unchanged)
+    F = _frame(A, U, r)
     ur, ir = np.unique(real, return_inverse=True)
     uc, ic = np.unique(pairs, return_inverse=True)
-    Sr = _bases(A, U0, U1, ur, float)
-    Sc = _bases(A, U0, U1, uc, complex)
+    Sr = _bases(F, ur, float)
+    Sc = _bases(F, uc, complex)
     rng = np.random.default_rng(seed)
     X = np.empty((n, n))
     Lam = np.zeros((n, n))
@@ -328,10 +428,130 @@ def _knv(A, B, real, pairs, *, max_sweeps, stall, seed):
     kappa = float(np.linalg.cond(Xn))
     if not kappa < 1 / EPS:
         raise IllConditionedPlacement(kappa, 1 / EPS)
-    # Step 4: K = V Σ⁻¹ U0ᵀ (A − X Λ X⁻¹)
-    XLXi = np.linalg.solve(X.T, (X @ Lam).T).T
-    K = Vt[:r].T @ ((U0.T @ (A - XLXi)) / s[:r, None])
-    return K, kappa, done
+    # Step 4: K = V Σ⁻¹ U0ᵀ (A − X Λ X⁻¹), with U0ᵀ X = X[:r] in the coordinates Q
+    XLXi = np.linalg.solve(X.T, (X[:r] @ Lam).T).T @ F.Q.T
+    K = Vt[:r].T @ ((U[:, :r].T @ A - XLXi) / s[:r, None])
+    return K, kappa, done, _column_conditions(Xn, cols), _column_poles(Lam, cols)
+
+
+def _column_poles(Lam, cols):
+    """|λ| of the pole at each column of X (a pair's two columns: |λ| twice)."""
+    out = np.abs(np.diag(Lam)).astype(float)
+    for c, is_pair, _ in cols:
+        if is_pair:
+            out[c:c + 2] = np.hypot(Lam[c, c], Lam[c, c + 1])
+    return out
+
+
+def _column_conditions(Xn, cols):
+    """Eigenvalue condition numbers ‖x_j‖‖y_j‖/|y_jᴴ x_j| of the poles, from the
+    unit-column X: ‖row j of X⁻¹‖ for a real column; for a pair (u, v) with
+    rows p, q of X⁻¹ the complex vectors are x = u + i v, yᴴ = (p − i q)/2,
+    so ‖x‖‖y‖ = ‖(p; q)‖_F / 2."""
+    rows = np.linalg.norm(np.linalg.inv(Xn), axis=1)
+    out = rows.copy()
+    for c, is_pair, _ in cols:
+        if is_pair:
+            out[c:c + 2] = np.hypot(rows[c], rows[c + 1]) / 2
+    return out
+
+
+# ----------------------------------------------------------------------------
+# Step 6: the conditioning floor and the correction of the gain
+
+#: A placement whose pole error is at most this times its floor is accurate to
+#: working precision; above it, Step 6 corrects the gain (and then the fallback).
+FLOOR_FACTOR = 10.0
+
+
+def _floor(cond, lam_abs, Acl, err=0.0):
+    """max_j κ_j ε ‖A − B K‖₂ / max(1, |λ_j|): the first-order bound of the pole
+    error that rounding alone causes in ``eigvals(A − B K)`` (the verification),
+    whatever the gain (Bauer–Fike for the simple eigenvalue λ_j with condition
+    number κ_j; [Kautsky1985] §2).  ‖·‖₂ is computed only when ``err`` is above
+    the floor with the lower bound ‖·‖_F/√n."""
+    scale = float(np.max(cond / np.maximum(1.0, lam_abs))) * EPS if cond.size else 0.0
+    nF = np.linalg.norm(Acl)
+    if err <= scale * nF / np.sqrt(max(Acl.shape[0], 1)):
+        return scale * nF / np.sqrt(max(Acl.shape[0], 1))
+    return scale * float(np.linalg.norm(Acl, 2))
+
+
+def _match(w, p):
+    """Index array ``idx`` with ``w[idx]`` matched to ``p`` (nearest distinct value
+    of p for each w when that respects the multiplicities, else a linear
+    assignment)."""
+    vals, inv, counts = np.unique(p, return_inverse=True, return_counts=True)
+    near = np.argmin(np.abs(w[:, None] - vals[None, :]), axis=1)
+    if np.array_equal(np.bincount(near, minlength=vals.size), counts):
+        idx = np.empty(p.size, dtype=int)
+        for g in range(vals.size):
+            idx[inv == g] = np.flatnonzero(near == g)
+        return idx
+    from scipy.optimize import linear_sum_assignment
+
+    i, j = linear_sum_assignment(np.abs(w[:, None] - p[None, :]))
+    idx = np.empty(p.size, dtype=int)
+    idx[j] = i
+    return idx
+
+
+def _correction(Acl, B, K, p):
+    """One correction step of the gain and the eigenvalue condition numbers.
+
+    With A_cl X = X W (``numpy.linalg.eig``, columns matched to ``p``) and
+    Y = X⁻¹, the change K → K + ΔK moves the diagonal block of a pole λ to
+    first order by −Y_J B ΔK X_J.  For a simple pole (J = {j}) that is the
+    Newton step of the eigenvalue: y_jᵀ B ΔK x_j = w_j − λ_j, solved with the
+    least-norm h_j = ΔK x_j.  A pole of multiplicity k ≤ rank B (semisimple,
+    module Step 1) has an eigenvalue cluster whose individual eigenvectors are
+    not determined; its k columns are replaced by an orthonormal basis Q_J of
+    the invariant subspace and the whole k × k block T_J = Y_J A_cl Q_J is
+    moved to λ I: (Y_J B) H_J = T_J − λ I, least-norm H_J = ΔK Q_J.  Then
+    ΔK = H Y, real because the conjugate poles give conjugate columns.
+    """
+    w, V = np.linalg.eig(Acl)
+    idx = _match(w, p)
+    w, Z = w[idx], V[:, idx]
+    _, inv, counts = np.unique(p, return_inverse=True, return_counts=True)
+    clusters = [np.flatnonzero(inv == g) for g in np.flatnonzero(counts > 1)]
+    for J in clusters:
+        Z[:, J] = np.linalg.qr(Z[:, J])[0]
+    Y = np.linalg.inv(Z)
+    G = Y @ B
+    g2 = np.sum(np.abs(G) ** 2, axis=1)
+    H = (G.conj() * ((w - p) / np.where(g2 > 0, g2, np.inf))[:, None]).T
+    cond = np.linalg.norm(Y, axis=1) * np.linalg.norm(Z, axis=0)
+    for J in clusters:
+        T = Y[J] @ (Acl @ Z[:, J])
+        H[:, J] = np.linalg.lstsq(G[J], T - p[J[0]] * np.eye(J.size), rcond=None)[0]
+        cond[J] = np.linalg.norm(Y[J], 2)
+    return K + np.real(H @ Y), cond
+
+
+def _refine(A, B, K, p, achieved, err, fl, steps):
+    """Correct K (``_correction``) while its pole error is above the floor, each
+    step verified by ``eigvals`` and kept only if the error decreased; returns
+    (K, achieved, error, floor, steps kept)."""
+    kept = 0
+    for _ in range(steps):
+        if err <= fl:
+            break
+        Acl = A - B @ K
+        try:
+            K1, cond = _correction(Acl, B, K, p)
+        except (np.linalg.LinAlgError, ValueError):
+            break
+        if np.all(np.isfinite(cond)):
+            fl = _floor(cond, np.abs(p), Acl, err)      # the floor of the current K
+        if err <= fl or not np.all(np.isfinite(K1)):
+            break
+        ach1 = np.linalg.eigvals(A - B @ K1)
+        err1 = relative_error(ach1, p)
+        if not err1 < err:
+            break
+        K, achieved, err, kept = K1, ach1, err1, kept + 1
+    return K, achieved, err, fl, kept
 
 
 def _scipy_yt(A, B, poles):
@@ -347,7 +567,7 @@ def _scipy_yt(A, B, poles):
 
 def place(A: np.ndarray, B: np.ndarray, poles, *, tol: float = DEFAULT_TOL,
           max_sweeps: int = 50, stall: int = 3, seed: int = 0,
-          fallback: bool = True) -> Placement:
+          fallback: bool = True, refine: int = 5) -> Placement:
     """Place the eigenvalues of A − B K at ``poles`` (closed under conjugation).
 
     Parameters
@@ -363,12 +583,16 @@ def place(A: np.ndarray, B: np.ndarray, poles, *, tol: float = DEFAULT_TOL,
     max_sweeps, stall, seed : int
         KNV sweeps at most; stop after ``stall`` sweeps without 1 %
         improvement of ‖X‖_F‖X⁻¹‖_F; seed of the starting vectors.
+    refine : int
+        Correction steps at most while the pole error is above its
+        conditioning floor (module Step 6); 0 turns the correction off.
 
     Returns
     -------
     Placement
         ``K`` and the quality: achieved poles (eig(A − B K)), relative pole
-        error, κ₂(X) with unit-norm eigenvectors, method, sweeps.
+        error, κ₂(X) with unit-norm eigenvectors, method, sweeps, the
+        conditioning floor of the error and the correction steps kept.
 
     Raises
     ------
@@ -385,19 +609,34 @@ def place(A: np.ndarray, B: np.ndarray, poles, *, tol: float = DEFAULT_TOL,
     A, B, p, real, pairs = _check(A, B, poles)
     n, m = B.shape
     if n == 0:
-        return Placement(np.zeros((m, 0)), p, p, 0.0, 1.0, "none")
+        return Placement(np.zeros((m, 0)), p, p, 0.0, 1.0, "none", floor=0.0)
+    target = np.concatenate([real, pairs, pairs.conj()])    # exactly conjugate
     with single_blas_thread():
-        K, kappa, done = _knv(A, B, real, pairs, max_sweeps=max_sweeps, stall=stall, seed=seed)
-        achieved = np.linalg.eigvals(A - B @ K)
+        K, kappa, done, cond, lam_abs = _knv(A, B, real, pairs, max_sweeps=max_sweeps,
+                                             stall=stall, seed=seed)
+        Acl = A - B @ K
+        achieved = np.linalg.eigvals(Acl)
+        err = relative_error(achieved, p)
+        fl = _floor(cond, lam_abs, Acl, err)
+        K, achieved, err, fl, kept = _refine(A, B, K, target, achieved, err, fl, refine)
+    own = Placement(K, p, achieved, err, kappa, "knv0-yt", done, fl, kept)
+    if err <= tol or err <= FLOOR_FACTOR * fl or not fallback or n > FALLBACK_MAX_N or m < 2:
+        return own
+    try:
+        alt = _fallback(A, B, p, target, refine)
+    except (ValueError, np.linalg.LinAlgError):
+        return own
+    return alt if alt.pole_error < err else own
+
+
+def _fallback(A, B, p, target, refine):
+    """scipy's Yang–Tits on the same problem, corrected by Step 6 as well."""
+    K, kappa = _scipy_yt(A, B, p)
+    Acl = A - B @ K
+    w, V = np.linalg.eig(Acl)
+    cond = np.linalg.norm(np.linalg.inv(V), axis=1) * np.linalg.norm(V, axis=0)
+    achieved = np.linalg.eigvals(Acl)
     err = relative_error(achieved, p)
-    method = "knv0-yt"
-    if not err <= tol and fallback and n <= FALLBACK_MAX_N and m > 1:
-        try:
-            K2, kappa2 = _scipy_yt(A, B, p)
-            ach2 = np.linalg.eigvals(A - B @ K2)
-            err2 = relative_error(ach2, p)
-        except (ValueError, np.linalg.LinAlgError):
-            err2 = np.inf
-        if err2 < err:
-            return Placement(K2, p, ach2, err2, kappa2, "scipy-YT (fallback)", 0)
-    return Placement(K, p, achieved, err, kappa, method, done)
+    fl = _floor(cond, np.abs(w), Acl, err)
+    K, achieved, err, fl, kept = _refine(A, B, K, target, achieved, err, fl, refine)
+    return Placement(K, p, achieved, err, kappa, "scipy-YT (fallback)", 0, fl, kept)
