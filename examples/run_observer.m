@@ -17,7 +17,7 @@
 % subtracts u_op and y_op from u and y, adds x_op to the estimate, and feeds the
 % equilibrium residual F(x_op, u_op, d_op) (0 at an exact equilibrium) as a
 % constant input, so that fed u = u_op and y = y_op at an equilibrium it stays
-% at xhat = x_op.  Linear kinds: luenberger, kalman, uio.  A discrete design
+% at xhat = x_op.  Linear kinds: luenberger, kalman, uio, fdo-hinf (r = V (y - yhat)).  A discrete design
 % runs as exported (a discrete kalman design is the predictor xhat[k|k-1]); a
 % continuous one is sampled with c2d, holding u and y constant over each step
 % (zero-order hold).  The recursive Kalman filter (steady = false: its gain
@@ -37,7 +37,7 @@ if strcmp(s.kind, 'kalman') && isfield(s, 'steady') && s.steady == 0
         matfile);
 end
 switch s.kind
-  case {'luenberger', 'kalman'}   % x' = A x + B u + L (y - C x - D u)
+  case {'luenberger', 'kalman', 'fdo-hinf'}   % x' = A x + B u + L (y - C x - D u)
     Ao = A - s.L*C;   Bo = [B - s.L*D, s.L];
     Co = eye(n);      Do = zeros(n, m + p);
   case 'uio'                      % z' = F z + T B u + K (y - D u), x = z + H (y - D u)
@@ -60,5 +60,6 @@ r = zeros(p, N);
 for k = 1:N
   xhat(:, k) = x_op + Co*z + Do*w(:, k);
   r(:, k) = y(:, k) - y_op - C*(xhat(:, k) - x_op) - D*w(1:m, k);
+  if isfield(s, 'V'), r(:, k) = s.V*r(:, k); end   % fdo-hinf: r = V (y - yhat)
   z = Ao*z + Bo*w(:, k);
 end

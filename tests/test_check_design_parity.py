@@ -30,12 +30,13 @@ D_f = [[0.0, 0.0, 1.0], [0.0, 0.0, 0.0]]
 """
 
 BUILTIN = ("luenberger", "kalman", "uio", "smo-utkin", "smo-walcott-zak",
-           "smo-edwards-spurgeon", "smo-tan-edwards")
+           "smo-edwards-spurgeon", "smo-tan-edwards", "fdo-hinf")
 
 #: A wrong type for every key: a string, a boolean, a table.
 WRONG_TYPES = ("x", True, {"a": 1.0})
 #: Keys whose value is one number: a list is a wrong type too (delta = [1, 2]).
-NUMBER_KEYS = {"speedup", "rho", "eta", "bound", "delta", "alpha", "linear_speedup"}
+NUMBER_KEYS = {"speedup", "rho", "eta", "bound", "delta", "alpha", "linear_speedup",
+               "radius", "energy", "amplitude"}
 
 #: Out of range, per key (any kind that has the key).
 OUT_OF_RANGE = {
@@ -58,7 +59,19 @@ OUT_OF_RANGE = {
     "linear_speedup": [0.0, -1.0, 1e300],
     "sensor_estimate": [1.0],                            # a number is not a boolean
     "faults": [[], ["f_nope"], ["f_a", "f_a"], ["f_s"], [1, 2]],
+    "outputs": [[], ["y_nope"], [1, 2]],
+    "decouple": [[], ["f_nope"], ["f_a", "f_a"], ["f_s"]],   # f_s enters an output
+    "band": [[1.0], [2.0, 1.0], [-1.0, 1.0], [0.0, 1e300]],
+    "radius": [0.0, -1.0, 1e300],
+    "iterations": [-1, 101, 1.5],
+    "noise": [[1.0], [[1.0, 2.0, 3.0]]],
+    "energy": [0.0, -1.0],
+    "amplitude": [0.0, -1.0],
+    "method": ["fast", 1, ""],                 # smo-walcott-zak / smo-tan-edwards: "lmi" or "canonical"
 }
+
+#: Values of OUT_OF_RANGE that a kind accepts: fdo-hinf takes sensor faults.
+ACCEPTED = {("fdo-hinf", "faults"): [["f_s"]]}
 
 #: Refusals that need the plant (kind, options): bounds it sets, options that clash.
 PLANT_BOUNDS = [
@@ -75,6 +88,9 @@ PLANT_BOUNDS = [
     ("luenberger", {"poles": [-1.0, -2.0, -3.0], "speedup": 2.0}),
     ("uio", {"poles": [-1.0]}),
     ("kalman", {"Q": [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]}),
+    ("fdo-hinf", {"alpha": 5.0, "radius": 4.0}),         # an empty pole region
+    ("fdo-hinf", {"alpha": 1e300}),                      # above ‖A‖/ε
+    ("fdo-hinf", {"energy": 1.0, "amplitude": 1.0}),     # one threshold norm
 ]
 
 
@@ -103,7 +119,8 @@ def bad_options():
             values = [v for v in WRONG_TYPES
                       if not (key in ("steady", "sensor_estimate") and v is True)]
             values += [[1.0, 2.0]] if key in NUMBER_KEYS else []
-            values += OUT_OF_RANGE.get(key, [])
+            values += [v for v in OUT_OF_RANGE.get(key, [])
+                       if v not in ACCEPTED.get((kind, key), [])]
             cases += [(kind, {key: v}) for v in values]
     return cases
 

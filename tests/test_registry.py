@@ -193,7 +193,7 @@ def test_a_nonlinear_kind_has_no_state_space_form(tmp_path):
     try:
         (d,) = design_all(motor_spec({"x": {"kind": "nl-gain"}}, tmp_path))
         with pytest.raises(SpecError, match="is nonlinear .* the linear kinds luenberger, "
-                                            "kalman, uio\\. Use"):
+                                            "kalman, uio, fdo-hinf\\. Use"):
             symfdi.to_control(d)
     finally:
         unregister_kind("nl-gain")
@@ -215,8 +215,9 @@ def test_builtin_records_match_their_modules():
     assert (wz["eta"].default, wz["rho"].default) == (smo_walcott_zak.DEFAULT_ETA,
                                                       smo_walcott_zak.DEFAULT_RHO)
     assert [k for k in kinds() if get_kind(k).continuous_only] == [
-        "smo-utkin", "smo-walcott-zak", "smo-edwards-spurgeon", "smo-tan-edwards"]
-    assert [k for k in kinds() if get_kind(k).linear] == ["luenberger", "kalman", "uio"]
+        "smo-utkin", "smo-walcott-zak", "smo-edwards-spurgeon", "smo-tan-edwards", "fdo-hinf"]
+    assert [k for k in kinds() if get_kind(k).linear] == ["luenberger", "kalman", "uio",
+                                                          "fdo-hinf"]
 
 
 def test_importing_the_registry_does_not_import_the_kinds():

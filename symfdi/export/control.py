@@ -65,7 +65,8 @@ def to_control(design: Design, coordinates: str = "deviation"):
 
     Inputs ``[u; y]`` (names: the plant's inputs, then
     :func:`measurement_names`), outputs the state estimate ``x̂`` (names
-    ``<state>_hat``), sample time ``design.sample_time`` for a discrete
+    ``<state>_hat``) and, for ``fdo-hinf``, after it the residual
+    r = V (y − C x̂ − D u) (names ``r1`` … ``rp``), sample time ``design.sample_time`` for a discrete
     design (0: continuous).  A discrete ``kalman`` design is the predictor:
     its state and output are x̂[k|k−1].
 
@@ -94,17 +95,26 @@ def to_control(design: Design, coordinates: str = "deviation"):
               else [f"z_{s}" for s in pl.states])
     inputs = list(pl.inputs) + measurement_names(design)
     B, D = np.hstack([form.B_u, form.B_y]), np.hstack([form.D_xu, form.D_xy])
+    C_o, outputs = form.C_x, [f"{s}_hat" for s in pl.states]
+    if form.V is not None:            # fdo-hinf: the residual r = V (y − C x̂ − D u) too
+        Pi, C = form.residual_map, np.asarray(pl.C)
+        C_o = np.vstack([C_o, -Pi @ C @ form.C_x])
+        D = np.vstack([D, np.hstack([-Pi @ (C @ form.D_xu + pl.D),
+                                     Pi @ (np.eye(pl.p) - C @ form.D_xy)])])
+        outputs += [f"r{i + 1}" for i in range(pl.p)]
     if coordinates == "absolute":
         if ONE in inputs:
             raise SpecError(f"design {design.name!r}: a plant signal is named {ONE!r}, the "
                             "name of the constant input of the absolute-coordinates system; "
                             "rename it, or use coordinates='deviation'", key="coordinates")
-        k_z = observer_offsets(design, "absolute", form).k_z
-        B, D = np.hstack([B, k_z[:, None]]), np.hstack([D, np.zeros((form.n, 1))])
+        off = observer_offsets(design, "absolute", form)
+        k_o = np.zeros(len(outputs))
+        if form.V is not None:
+            k_o[form.n:] = -form.residual_map @ off.k_y
+        B, D = np.hstack([B, off.k_z[:, None]]), np.hstack([D, k_o[:, None]])
         inputs.append(ONE)
-    return control.ss(form.A_z, B, form.C_x, D, _dt(design), inputs=inputs,
-                      outputs=[f"{s}_hat" for s in pl.states], states=states,
-                      name=design.name)
+    return control.ss(form.A_z, B, C_o, D, _dt(design), inputs=inputs,
+                      outputs=outputs, states=states, name=design.name)
 
 
 def initial_state(design: Design, coordinates: str = "absolute") -> np.ndarray:

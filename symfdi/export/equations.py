@@ -258,13 +258,16 @@ class ObserverEquations:
 
     def r(self, z, u, y):
         """The residual r = y − ŷ, ŷ = C x̂ + D u (+ y_op − C x_op − D u_op in
-        absolute coordinates): the output error as ``symfdi simulate`` evaluates it."""
+        absolute coordinates; S_yᵀ S_y (y − ŷ) for an observer on an output subset):
+        the output error as ``symfdi simulate`` evaluates it."""
         if self._C is None:
             raise ValueError("r needs the plant's C and D (build with observer_rhs)")
         o = self._ops
         x_hat = self.x_hat(z, u, y)
         z, u, y = self._args(z, u, y)
-        return y - o.mv(self._C, x_hat) - o.mv(self._D, u) - o.const(self._k_y)
+        r = y - o.mv(self._C, x_hat) - o.mv(self._D, u) - o.const(self._k_y)
+        plain = self.form.S_y is None and self.form.V is None
+        return r if plain else o.mv(self.form.residual_map, r)
 
     def f_hat(self, z, u, y):
         """The fault estimate f̂ = W v (None when the design has no W)."""

@@ -148,6 +148,7 @@ __all__ = [
     "utkin_form",
     "walcott_zak_form",
     "edwards_spurgeon_form",
+    "fdo_hinf_form",
 ]
 
 
@@ -211,6 +212,20 @@ class ObserverForm:
     state: str
     #: the time-varying recursion of a recursive Kalman filter (None: time-invariant)
     recursion: "KalmanRecursion | None" = dataclasses.field(default=None, kw_only=True)
+    #: an observer on an output subset (its design's matrix S_y, the rows of the identity
+    #: that select the outputs it uses): its residual is S_yᵀ S_y (y − ŷ), zero in the
+    #: other outputs (:mod:`symfdi.observers._subsets`); None: every output
+    S_y: "np.ndarray | None" = dataclasses.field(default=None, kw_only=True)
+    #: the residual weight of a fault-detection observer (``fdo-hinf``'s V, p × p):
+    #: r = V (y − ŷ); None: no weight
+    V: "np.ndarray | None" = dataclasses.field(default=None, kw_only=True)
+
+    @property
+    def residual_map(self) -> np.ndarray:
+        """The p × p map applied to y − ŷ to give the residual: S_yᵀ S_y, or I, times V
+        on the left for a weighted residual."""
+        Pi = np.eye(self.p) if self.S_y is None else self.S_y.T @ self.S_y
+        return Pi if self.V is None else self.V @ Pi
 
     @property
     def n_z(self) -> int:
@@ -446,6 +461,14 @@ def kalman_form(design: Design) -> ObserverForm:
               "covariance (gain K_k from P, Eqs 4.25–4.31)")
 
 
+def fdo_hinf_form(design: Design) -> ObserverForm:
+    """x̂' = A x̂ + B u + L (y − C x̂ − D u), r = V (y − C x̂ − D u): the H−/H∞
+    fault-detection observer ([Wang2007]; :mod:`symfdi.observers.fdo_hinf`)."""
+    p = design.plant.p
+    V = _need(design, "V", (p, p), "residual weight, p × p")
+    return dataclasses.replace(luenberger_form(design), V=V)
+
+
 def uio_form(design: Design) -> ObserverForm:
     """z' = F z + T B u + K ȳ, x̂ = z + H ȳ, ȳ = y − D u ([ChenPatton1999], ch. 3)."""
     pl = design.plant
@@ -551,7 +574,19 @@ def observer_form(design: Design) -> ObserverForm:
     if not isinstance(form, ObserverForm):
         raise TypeError(f"kind {design.kind!r}: form() returned a {type(form).__name__}, "
                         "expected an ObserverForm")
+    if "S_y" in design.matrices and form.S_y is None:
+        form = dataclasses.replace(form, S_y=_selection(design, form.p))
     return form
+
+
+def _selection(design: Design, p: int) -> np.ndarray:
+    """The design's S_y, checked: distinct rows of the p × p identity."""
+    S = _need(design, "S_y", (None, p), "output selection, rows of the identity")
+    rows = np.flatnonzero(S.any(axis=0))
+    if S.shape[0] == 0 or not np.array_equal(S, np.eye(p)[rows]):
+        raise SpecError(f"design {design.name!r}: S_y (output selection) must be distinct "
+                        f"rows of the {p} × {p} identity, in order", key="matrices.S_y")
+    return S.copy()
 
 
 # --------------------------------------------------------------------------

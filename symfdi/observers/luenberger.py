@@ -11,7 +11,9 @@ state feedback of the dual pair (Aᵀ, Cᵀ) (Eqs 4.20–4.21) with
 
 Options (docs/spec.md §Observers): ``poles`` (the assignable observer poles) or
 ``speedup`` (``speedup ×`` the plant poles; the thesis uses 10, which is also
-the default when neither is given).  See :mod:`symfdi.observers._gain` for
+the default when neither is given); ``outputs`` (the measured outputs it uses:
+an observer of a bank for sensor faults, :mod:`symfdi.observers._subsets`;
+``L = L_s S_y`` and the design exports ``S_y``).  See :mod:`symfdi.observers._gain` for
 the treatment of unstable plant poles and of discrete plants.
 
 Conditions: (A, C) observable, so that any poles can be assigned; if it is
@@ -30,7 +32,7 @@ from symfdi.analysis import explain
 from symfdi.analysis.conditions import Condition, require, with_hint
 from symfdi.analysis.observability import detectable, observable
 from symfdi.models.linear import LinearModel
-from symfdi.observers import _options
+from symfdi.observers import _options, _subsets
 from symfdi.observers._gain import (check_time, injection_gain, parse_pole_spec,
                                     requested_poles)
 from symfdi.observers._warnings import finish
@@ -39,13 +41,15 @@ from symfdi.observers.base import Design
 __all__ = ["KEYS", "conditions", "validate", "design"]
 
 KIND = "luenberger"
-KEYS = frozenset({"poles", "speedup"})
+KEYS = frozenset({"poles", "speedup", "outputs"})
 
 
 def _check(plant: LinearModel, options: Mapping[str, Any]):
+    """(discrete, pole spec, the model designed on, the outputs kept or None)."""
     _options.check_keys(options, KEYS, KIND)
     discrete = check_time(plant, options)
-    return discrete, parse_pole_spec(options)
+    keep = _subsets.parse_outputs(plant, options)
+    return discrete, parse_pole_spec(options), _subsets.part(plant, keep), keep
 
 
 def _conditions(plant: LinearModel, discrete: bool) -> tuple[Condition, ...]:
@@ -69,7 +73,7 @@ def conditions(plant: LinearModel, options: Mapping[str, Any]) -> tuple[Conditio
     it holds, the poles that :func:`design` would place are checked too, so a
     ``poles`` list of the wrong length (or a ``speedup`` that gives no stable
     pole) raises the same SpecError as in :func:`design`."""
-    discrete, spec = _check(plant, options)
+    discrete, spec, plant, _ = _check(plant, options)
     conds = _conditions(plant, discrete)
     if conds[0].holds:
         requested_poles(plant.A, plant.C, spec, discrete=discrete,
@@ -99,18 +103,21 @@ def design(plant: LinearModel, name: str, options: Mapping[str, Any]) -> Design:
         the placement missed the requested poles by more than
         :data:`symfdi.observers._gain.PLACEMENT_TOL`.
     """
-    discrete, spec = _check(plant, options)
-    conds = require(name, _conditions(plant, discrete))
-    g = injection_gain(plant.A, plant.C, spec, discrete=discrete, observer=name,
+    discrete, spec, sub, keep = _check(plant, options)
+    conds = require(name, _conditions(sub, discrete))
+    g = injection_gain(sub.A, sub.C, spec, discrete=discrete, observer=name,
                        observable=conds[0].name == "(A, C) observable")
+    mats = {"L": _subsets.pad(g.L, keep, plant.p)}
+    if keep is not None:
+        mats["S_y"] = _subsets.selection(plant.p, keep)
     report = g.report()
     if spec.speedup is not None:
         report["speedup"] = spec.speedup
         report["speedup_default"] = spec.default
         report["plant_poles"] = plant.poles()
-    return finish(name, KIND, plant, {"L": g.L}, observer_poles=g.achieved,
+    return finish(name, KIND, plant, mats, observer_poles=g.achieved,
                   conditions=conds, report=report,
-                  error_dynamics=plant.A - g.L @ plant.C, placed=True)
+                  error_dynamics=sub.A - g.L @ sub.C, placed=True)
 
 
 def observer_poles(design_: Design) -> np.ndarray:

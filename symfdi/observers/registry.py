@@ -234,6 +234,9 @@ _ES_EQUATIONS = ("xhat' = A xhat + B u - G_l e_y + G_n v,"
 _POLES = Option("list of numbers or [re, im] pairs", None,
                 "the observer poles (both members of a complex pair)")
 _SPEEDUP = Option("number", 10.0, "poles at speedup × the plant poles (used without poles)")
+_OUTPUTS = Option("list of output names", None,
+                  "the measured outputs the observer uses (default: all); its residual is "
+                  "zero in the others")
 _RHO = Option("number > 0", 1.0, "switching gain")
 _DELTA_ES = Option("number >= 0", 0.01, "boundary layer of the switching law")
 _DELTA_0 = Option("number >= 0", 0.0, "boundary layer of the switching law (0: discontinuous)")
@@ -243,12 +246,14 @@ _NOISE = "matrix, list (diagonal) or number (multiple of I)"
 #: What ``check`` leaves to the LMI kinds' design: the conditions are necessary, the
 #: solver decides whether the program (with its decay rate and margins) is feasible.
 _LMI_UNDECIDED = "the feasibility of its LMI"
+_LMI_METHOD = Option('"lmi" or "canonical"', "lmi",
+                     "the LMI solved by Clarabel, or the canonical-form construction")
 
 _BUILTINS = (
     _BuiltinKind(
         "luenberger", "symfdi.observers.luenberger", _form.luenberger_form,
         "xhat' = A xhat + B u + L (y - C xhat - D u);  z = xhat",
-        {"poles": _POLES, "speedup": _SPEEDUP}),
+        {"poles": _POLES, "speedup": _SPEEDUP, "outputs": _OUTPUTS}),
     _BuiltinKind(
         "kalman", "symfdi.observers.kalman", _form.kalman_form,
         "continuous: xhat' = A xhat + B u + L (y - C xhat - D u), L = P C^T R^-1;\n"
@@ -264,7 +269,10 @@ _BUILTINS = (
     _BuiltinKind(
         "uio", "symfdi.observers.uio", _form.uio_form,
         "z' = F z + T B u + K (y - D u),  xhat = z + H (y - D u)",
-        {"poles": _POLES, "speedup": _SPEEDUP}),
+        {"poles": _POLES, "speedup": _SPEEDUP, "outputs": _OUTPUTS,
+         "decouple": Option("list of fault names", None,
+                            "fault channels added to E_d: the residual does not respond "
+                            "to them")}),
     _BuiltinKind(
         "smo-utkin", "symfdi.observers.smo_utkin", _form.utkin_form,
         "z = T xhat = [x1hat; yhat],  z' = (T A T^-1) z + T B u + [L; -I] v"
@@ -291,7 +299,7 @@ _BUILTINS = (
          "bound": Option("number >= 0", None, "bound on the uncertainty, ||xi|| <= bound"),
          "delta": _DELTA_0,
          "E": Option('"E_f" or "E_d"', None, "the channels the observer is robust to"),
-         "faults": _FAULTS},
+         "faults": _FAULTS, "method": _LMI_METHOD},
         continuous_only=True, linear=False, undecided=_LMI_UNDECIDED),
     _BuiltinKind(
         "smo-edwards-spurgeon", "symfdi.observers.smo_edwards_spurgeon",
@@ -307,8 +315,28 @@ _BUILTINS = (
         "smo-tan-edwards", "symfdi.observers.smo_tan_edwards", _form.edwards_spurgeon_form,
         _ES_EQUATIONS,
         {"alpha": Option("number >= 0", None, "decay rate of the LMI design"),
-         "rho": _RHO, "delta": _DELTA_ES, "faults": _FAULTS},
+         "rho": _RHO, "delta": _DELTA_ES, "faults": _FAULTS, "method": _LMI_METHOD},
         continuous_only=True, linear=False, undecided=_LMI_UNDECIDED),
+    _BuiltinKind(
+        "fdo-hinf", "symfdi.observers.fdo_hinf", _form.fdo_hinf_form,
+        "xhat' = A xhat + B u + L (y - C xhat - D u),  r = V (y - C xhat - D u);  z = xhat",
+        {"band": Option("[omega_1, omega_2] in rad/s", None,
+                        "the fault band of the H- index (default [0, slowest plant pole "
+                        "modulus])"),
+         "alpha": Option("number >= 0", 0.0, "decay rate: eig(A − L C) with Re < −alpha"),
+         "radius": Option("number > 0", None,
+                          "eig(A − L C) in |lambda| < radius (default 10 × the fastest "
+                          "plant pole modulus)"),
+         "iterations": Option("integer 0 … 100", 10, "alternating V / L LMI steps"),
+         "faults": Option("list of fault names", None,
+                          "the faults of G_rf (default: the actuator faults, else all)"),
+         "noise": Option(_NOISE, None, "measurement noise D_n declared as a disturbance "
+                         "(y += D_n n; default none)"),
+         "energy": Option("number > 0", 1.0, "bound delta_d on ||d||_2 of the threshold"),
+         "amplitude": Option("number > 0", None,
+                             "bound on sup_t ||d(t)||_2: the threshold is the peak-to-peak "
+                             "bound times it (not with energy)")},
+        continuous_only=True, undecided=_LMI_UNDECIDED),
 )
 
 for _kind in _BUILTINS:

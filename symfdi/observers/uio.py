@@ -35,6 +35,11 @@ on (C, A1) are decided on its balanced pair
 
 A plant with a feedthrough D ≠ 0 is refused (the observer above is stated
 for y = C x; use y − D u as the measurement and a plant without D).
+
+Options ``decouple`` (fault channels added to E_d: the conditions above are
+then those of the extended E_d) and ``outputs`` (the measured outputs it uses;
+``H = H_s S_y``, ``K = K_s S_y`` and the design exports ``S_y``): the
+observers of a bank for fault isolation, :mod:`symfdi.observers._subsets`.
 """
 
 from __future__ import annotations
@@ -50,7 +55,7 @@ from symfdi.analysis.observability import detectable, fmt_list, observable, rank
 from symfdi.analysis.zeros import invariant_zeros
 from symfdi.errors import NotAvailableError, SpecError
 from symfdi.models.linear import LinearModel
-from symfdi.observers import _options
+from symfdi.observers import _options, _subsets
 from symfdi.observers._gain import (check_time, injection_gain, parse_pole_spec,
                                     requested_poles)
 from symfdi.observers._warnings import finish
@@ -59,25 +64,29 @@ from symfdi.observers.base import Design
 __all__ = ["KEYS", "conditions", "validate", "design", "uio_matrices"]
 
 KIND = "uio"
-KEYS = frozenset({"poles", "speedup"})
+KEYS = frozenset({"poles", "speedup", "decouple", "outputs"})
 
 RANK_NAME = "rank(C E_d) = rank(E_d)"
 DETECT_NAME = "(C, A1) detectable"
 
 
 def _check(plant: LinearModel, options: Mapping[str, Any]):
+    """(discrete, pole spec, the model designed on, the outputs kept or None)."""
     _options.check_keys(options, KEYS, KIND)
     discrete = check_time(plant, options)
     spec = parse_pole_spec(options)
+    keep = _subsets.parse_outputs(plant, options)
+    plant = _subsets.part(plant, keep, _subsets.parse_decouple(plant, options, keep))
     if plant.E_d.shape[1] == 0:
         raise SpecError("a UIO needs unknown inputs: the plant has no E_d columns (declare "
-                        "plant.unknown_inputs, or give plant.E_d)")
+                        "plant.unknown_inputs, give plant.E_d, or list fault channels in "
+                        "decouple)")
     if np.any(plant.D != 0):
         raise NotAvailableError(
             f"the UIO is stated for y = C x, but the plant has a feedthrough D ≠ 0 "
             f"(max |D| = {float(np.max(np.abs(plant.D))):.3g}); use y − D u as the measurement "
             f"and give the plant without D")
-    return discrete, spec
+    return discrete, spec, plant, keep
 
 
 def uio_matrices(A, C, E_d):
@@ -134,7 +143,7 @@ def conditions(plant: LinearModel, options: Mapping[str, Any]) -> tuple[Conditio
     with D ≠ 0, and bad options, raise SpecError.  When both hold, the poles
     that :func:`design` would place are checked too (a ``poles`` list of the
     wrong length raises the same SpecError as in :func:`design`)."""
-    discrete, spec = _check(plant, options)
+    discrete, spec, plant, _ = _check(plant, options)
     conds, mats = _conditions(plant, discrete)
     if mats is not None and all(c.holds for c in conds):
         _, _, A1, obs = mats
@@ -165,7 +174,8 @@ def design(plant: LinearModel, name: str, options: Mapping[str, Any]) -> Design:
     SolverError
         the placement missed the requested poles.
     """
-    discrete, spec = _check(plant, options)
+    full = plant
+    discrete, spec, plant, keep = _check(plant, options)
     conds, mats = _conditions(plant, discrete)
     conds = require(name, conds)
     H, T, A1, obs = mats
@@ -185,6 +195,11 @@ def design(plant: LinearModel, name: str, options: Mapping[str, Any]) -> Design:
         report["speedup"] = spec.speedup
         report["speedup_default"] = spec.default
         report["plant_poles"] = plant.poles()
-    return finish(name, KIND, plant, {"F": F, "T": T, "K": K, "H": H},
+    out = {"F": F, "T": T, "K": _subsets.pad(K, keep, full.p), "H": _subsets.pad(H, keep, full.p)}
+    if keep is not None:
+        out["S_y"] = _subsets.selection(full.p, keep)
+    if plant.E_d.shape[1] > full.E_d.shape[1]:
+        report["decoupled_faults"] = list(plant.unknown_inputs[full.E_d.shape[1]:])
+    return finish(name, KIND, full, out,
                   observer_poles=g.achieved, conditions=conds, report=report,
                   error_dynamics=F, placed=True)

@@ -16,7 +16,9 @@ simulation needs on top:
 
 * the residual r = y − ŷ with ŷ = C x̂ + D u, i.e.
   r = H_r y − C_r z − R_u u with H_r = I − C D_xy, C_r = C C_x,
-  R_u = C D_xu + D (for the discrete Kalman predictor r is the innovation);
+  R_u = C D_xu + D (for the discrete Kalman predictor r is the innovation),
+  each premultiplied by S_yᵀ S_y for an observer on an output subset
+  (``ObserverForm.S_y``: zero in the outputs it does not use);
 * for the sliding-mode kinds e_y = −r (checked), so the injection is
   evaluated from the residual;
 * the initial observer state for an initial estimate x̂0:
@@ -107,9 +109,10 @@ def observer_form(design: Design) -> SimulationForm:
     pl = design.plant
     C, D = np.asarray(pl.C), np.asarray(pl.D)
     Cxi = np.linalg.inv(core.C_x)
-    H_r = np.eye(pl.p) - C @ core.D_xy
-    C_r = C @ core.C_x
-    R_u = C @ core.D_xu + D
+    Pi = core.residual_map                      # S_yᵀ S_y for an observer on an output subset
+    H_r = Pi @ (np.eye(pl.p) - C @ core.D_xy)
+    C_r = Pi @ C @ core.C_x
+    R_u = Pi @ (C @ core.D_xu + D)
     if core.injection is not None:
         _check_residual_drive(design, core.injection, C_r, R_u, H_r)
     base = {f.name: getattr(core, f.name) for f in dataclasses.fields(ObserverForm)}

@@ -55,7 +55,8 @@ MAX_RUNS = 10**8
 MAX_SEED = 2**32 - 1
 
 #: The residual signals an observer can be evaluated on.
-SIGNALS = ("output", "injection", "fault", "unexplained_injection", "sensor_fault")
+SIGNALS = ("output", "injection", "fault", "unexplained_injection", "sensor_fault",
+           "residual")
 FAULT_KINDS = ("abrupt", "incipient", "intermittent")
 _FAULT_ALIASES = {"additive": "abrupt", "step": "abrupt", "ramp": "incipient"}
 _SIGNAL_TYPES = ("constant", "step", "sine", "piecewise", "csv", "noise")
