@@ -255,6 +255,8 @@ def run(deadline: float | None = None, hard_deadline: float | None = None) -> Se
         return sec
     mods = {"smo-walcott-zak": smo_walcott_zak, "smo-tan-edwards": smo_tan_edwards}
     _one(smo_tan_edwards, KINDS[1][1], plant(5), "CLARABEL")   # warm-up: imports, first calls
+    cmp_rows = compare(deadline)
+    sec.data["compare"] = cmp_rows
     # the smaller tables first: the last point of the main loop may use the run's remaining time
     variants = {}
     for n, how in WZ_VARIANTS:
@@ -413,5 +415,83 @@ def run(deadline: float | None = None, hard_deadline: float | None = None) -> Se
         "",
         table(["n", "kind", "first [s]", "canonicalization [s]", "second [s]",
                "canonicalization [s]", "outcome"], repeat_rows),
+        "",
+        "The LMI (`method = \"lmi\"`, Clarabel) against the structural construction "
+        "(`method = \"canonical\"`, `symfdi.observers._structural`), same plants and "
+        "options, one process; the LMI is not run where its time predicted at slope 4 "
+        f"from the previous n exceeds {COMPARE_LMI_CAP_S:g} s. Margins, κ(P) and ‖G‖₂ "
+        "recomputed from the returned matrices (the decay-rate LMI at the design's α "
+        "relative to ‖P‖: < 0 required):",
+        "",
+        compare_table(cmp_rows),
     ])
     return sec
+
+
+#: the LMI against the structural construction (``method = "canonical"``): these n, the
+#: construction alone at COMPARE_CANONICAL_ONLY, and the LMI only where it is predicted
+#: (slope ≥ 4 from the previous n) under COMPARE_LMI_CAP_S
+COMPARE_NS, COMPARE_CANONICAL_ONLY, COMPARE_LMI_CAP_S = (10, 20, 40, 60), (100,), 60.0
+
+
+def compare(deadline: float | None = None) -> list[dict]:
+    """One process: each kind on :func:`plant` ``(n)`` with ``method = "lmi"`` and
+    ``"canonical"``: time, outcome (construction used, fallback), the margins recomputed
+    from the returned matrices (λmax of the decay-rate LMI relative to ‖P‖), κ(P), ‖G‖."""
+    from symfdi.observers import smo_tan_edwards, smo_walcott_zak
+
+    mods = {"smo-walcott-zak": smo_walcott_zak, "smo-tan-edwards": smo_tan_edwards}
+    rows, last = [], {}
+    for n in COMPARE_NS + COMPARE_CANONICAL_ONLY:
+        pl = plant(n)
+        for kind, opts in KINDS:
+            for method in ("lmi", "canonical"):
+                key = (kind, method)
+                if method == "lmi":
+                    prev = last.get(key)
+                    guess = prev[1] * (n / prev[0]) ** 4 if prev else 0.0
+                    if n in COMPARE_CANONICAL_ONLY or guess > COMPARE_LMI_CAP_S or (
+                            deadline is not None and time.perf_counter() > deadline):
+                        rows.append({"n": n, "kind": kind, "method": method,
+                                     "skipped": f"predicted {guess:.0f} s" if guess else
+                                     "not asked"})
+                        continue
+                if kind == "smo-tan-edwards":     # the default alpha = 10 a_min is infeasible
+                    from symfdi.observers import canonical as cn   # here: alpha = a_min
+                    opts = {**opts, "alpha": cn.plant_rates(pl.A)[0]}
+                t0 = time.perf_counter()
+                try:
+                    d = mods[kind].design(pl, "cmp", {**opts, "method": method})
+                    err = None
+                except Exception as exc:      # noqa: BLE001 - failures are results here
+                    d, err = None, f"{type(exc).__name__}: {exc}"
+                dt = time.perf_counter() - t0
+                if method == "lmi":
+                    last[key] = (n, dt)
+                r = {"n": n, "kind": kind, "method": method, "time": dt, "error": err}
+                if d is not None:
+                    mg, rep = d.report["margins"], d.report
+                    P = d.matrices["P"] if "P" in d.matrices else np.array(rep["P"])
+                    r.update(used=rep["construction"], fallback=rep["fallback"],
+                             P_cond=mg["P_cond"], gain=rep["gain_norm"],
+                             decay_rel=mg["decay_lmi_max_eig"] / np.linalg.norm(P, 2),
+                             decay_rate=mg["decay_rate"])
+                rows.append(r)
+                print(f"  lmi-compare {kind} {method} n={n}: {dt:.3g}s "
+                      f"{'ok' if not err else err[:60]}", flush=True)
+    return rows
+
+
+def compare_table(rows: list[dict]) -> str:
+    out = []
+    for r in rows:
+        if "skipped" in r:
+            out.append([r["n"], r["kind"], r["method"], f"not run ({r['skipped']})"] + [""] * 5)
+            continue
+        ok = _outcome(r["error"]) if r["error"] else (
+            r["used"] + (f" (fallback: {r['fallback']})" if r.get("fallback") else ""))
+        out.append([r["n"], r["kind"], r["method"], fmt(r["time"]), ok,
+                    fmt(r.get("decay_rel"), ".2e"), fmt(r.get("decay_rate"), ".3g"),
+                    fmt(r.get("P_cond"), ".3g"), fmt(r.get("gain"), ".3g")])
+    return table(["n", "kind", "method", "time [s]", "outcome", "λmax(decay LMI)/‖P‖",
+                  "decay rate", "κ(P)", "‖G‖₂"], out)

@@ -26,6 +26,7 @@ from tests.test_smo_walcott_zak import check_wz
 
 SAME = 1e-8        # cached vs fresh problem: same data, same solver (relative)
 MAX_N = _lmi.CACHE_MAX_N
+LMI = {"method": "lmi"}   # the convex programs (the kinds' default; "canonical" is the construction)
 
 
 def rel(a, b):
@@ -41,7 +42,7 @@ def designs(kind_mod, systems, monkeypatch, *, cache, max_n=None):
     for A, E, C in systems:
         if not cache:
             _lmi.clear_cache()
-        out.append(kind_mod.design(model(A, E, C), "x", {}))
+        out.append(kind_mod.design(model(A, E, C), "x", LMI))
     return out
 
 
@@ -85,7 +86,7 @@ def test_cache_keeps_at_most_cache_size_problems(monkeypatch):
     monkeypatch.setattr(_lmi, "CACHE_SIZE", 2)
     for n in (3, 4, 5):
         A, E, C, _ = canonical_system(n, n, 2, 1, 1)
-        te.design(model(A, E, C), "x", {})
+        te.design(model(A, E, C), "x", LMI)
     assert [k[1] for k in _lmi._CACHE] == [4, 5]
 
 
@@ -111,15 +112,15 @@ def test_project_equality_is_the_orthogonal_projection():
 @pytest.mark.parametrize("seed", [31, 32])
 def test_scs_designs_satisfy_the_identities(seed):
     A, E, C, _ = canonical_system(seed, 4, 2, 1, 1)
-    d = wz.design(model(A, E, C), "x", {}, solver="SCS")
+    d = wz.design(model(A, E, C), "x", LMI, solver="SCS")
     check_wz(d, A, E, C)
     assert d.report["solver"] == "scs" and d.report["status"] == "optimal"
     assert d.report["region"]["eps"] == pytest.approx(1e-3 * max(1.0, np.linalg.norm(A, 2)))
-    d = te.design(model(A, E, C), "x", {}, solver="scs")
+    d = te.design(model(A, E, C), "x", LMI, solver="scs")
     check_te(d, A, E, C)
     assert d.report["solver"] == "scs"
     # the choice was an argument: the next design uses the default solver again
-    assert te.design(model(A, E, C), "x", {}).report["solver"] == "clarabel"
+    assert te.design(model(A, E, C), "x", LMI).report["solver"] == "clarabel"
 
 
 def test_scs_status_is_checked_in_one_attempt(monkeypatch):
@@ -127,7 +128,7 @@ def test_scs_status_is_checked_in_one_attempt(monkeypatch):
     A, E, C, _ = canonical_system(1, 4, 2, 1, 1)
     with pytest.raises(SolverError, match=r"scs status 'optimal_inaccurate' with eps 1e-6 "
                                           r"\(the solver stopped short of its accuracy\)"):
-        te.design(model(A, E, C), "te", {}, solver="SCS")
+        te.design(model(A, E, C), "te", LMI, solver="SCS")
     assert len(calls) == 1 and calls[0]["solver"] == "SCS" and calls[0]["eps_abs"] == 1e-6
     assert calls[0]["warm_start"] is False
 
@@ -143,8 +144,8 @@ def test_unknown_solver_is_refused():
 
 def test_benchmark_problem():
     _lmi.clear_cache()
-    first = benchmark_problem(6, 3, 1, seed=2, kind="smo-walcott-zak")
-    again = benchmark_problem(6, 3, 1, seed=3, kind="smo-walcott-zak")
+    first = benchmark_problem(6, 3, 1, seed=2, kind="smo-walcott-zak", options=LMI)
+    again = benchmark_problem(6, 3, 1, seed=3, kind="smo-walcott-zak", options=LMI)
     assert first["ok"] and again["ok"] and first["error"] is None
     assert first["cached"] is False and again["cached"] is True and again["build_s"] == 0.0
     for r in (first, again):
@@ -153,7 +154,7 @@ def test_benchmark_problem():
         assert r["solve_s"] > 0 and r["compile_s"] >= 0 and r["total_s"] >= r["solve_s"]
         assert r["solver"] == "CLARABEL" and r["status"] == "optimal"
     scs = benchmark_problem(6, 3, 1, seed=2, solver="scs", kind="smo-tan-edwards",
-                            cache=False)
+                            cache=False, options=LMI)
     assert scs["ok"] and scs["solver"] == "SCS" and scs["cached"] is False
     assert scs["eps"] > first["eps"] and scs["margins"]["decay_lmi_max_eig"] < 0
     # the plant: rank(C E_f) = q, stable zeros, unstable open loop

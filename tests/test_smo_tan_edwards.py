@@ -70,12 +70,12 @@ def sliding_observability(A, E, C):
 
 
 @settings(max_examples=6, deadline=None)
-@given(seeds, st.sampled_from([True, False]), st.data())
-def test_identities_random_systems(seed, square, data):
+@given(seeds, st.sampled_from([True, False]), st.sampled_from(te.METHODS), st.data())
+def test_identities_random_systems(seed, square, method, data):
     n, p, q, r = data.draw(canonical_dims(square=square, max_n=5))
     A, E, C, z = canonical_system(seed, n, p, q, r)
     try:
-        d = te.design(model(A, E, C), "te", {})
+        d = te.design(model(A, E, C), "te", {"method": method})
     except SolverError as exc:
         # refused only where the sliding motion has a nearly unobservable mode
         # (nearly an invariant zero): placing it needs a P of condition ~1e7,
@@ -89,7 +89,8 @@ def test_identities_random_systems(seed, square, data):
     # on the plant's own time scale: 10 x its slowest rate, capped by the zeros (§5)
     a_min = np.min(np.abs(np.linalg.eigvals(A)))
     assert d.scalars["alpha"] == pytest.approx(min(10 * a_min, zdecay / 2))
-    assert d.report["status"] == "optimal"
+    assert d.report["construction"] == method and d.report["fallback"] is None
+    assert d.report["status"] == {"lmi": "optimal", "canonical": "constructed"}[method]
 
 
 def test_alpha_is_a_decay_rate_bound():
@@ -103,9 +104,10 @@ def test_alpha_is_a_decay_rate_bound():
     assert exc.value.key == "alpha"
 
 
-def test_wheelchair_design():
+@pytest.mark.parametrize("method", te.METHODS)
+def test_wheelchair_design(method):
     m = wheelchair_model()
-    d = te.design(m, "te", {"alpha": 2.0, "rho": 75.0, "delta": 0.01})
+    d = te.design(m, "te", {"alpha": 2.0, "rho": 75.0, "delta": 0.01, "method": method})
     check_te(d, m.A, m.E_f, m.C)
     assert np.allclose(d.matrices["W"], [[0.0, -1.0]], atol=1e-14)
     assert d.report["total_time_s"] < 5.0
@@ -149,7 +151,7 @@ def test_solver_status_is_checked(monkeypatch):
     with pytest.raises(SolverError, match=r"Tan–Edwards LMI fails: clarabel status 'infeasible'"
                                           r" with default tolerances \(the LMIs are infeasible\);"
                                           r" tried decay rate alpha = 2"):
-        te.design(model(A, B, C), "te", {"alpha": 2.0})
+        te.design(model(A, B, C), "te", {"alpha": 2.0, "method": "lmi"})
 
 
 def solver_always_inaccurate(monkeypatch) -> list[dict]:
@@ -173,6 +175,6 @@ def test_solver_inaccurate_retries_then_fails(monkeypatch):
     A, E, C, _ = canonical_system(1, 4, 2, 1, 1)
     with pytest.raises(SolverError, match="'optimal_inaccurate' with default tolerances; then "
                                           "'optimal_inaccurate' with duality gap 1e-6"):
-        te.design(model(A, E, C), "te", {})
+        te.design(model(A, E, C), "te", {"method": "lmi"})
     assert len(calls) == 2 and calls[1]["tol_gap_rel"] == 1e-6
     assert _lmi.DEFAULT_SOLVER == "CLARABEL" and calls[0]["solver"] == "CLARABEL"

@@ -55,19 +55,21 @@ def check_wz(d, A, E, C):
 
 
 @settings(max_examples=6, deadline=None)
-@given(seeds, st.sampled_from([True, False]), st.data())
-def test_identities_random_systems(seed, square, data):
+@given(seeds, st.sampled_from([True, False]), st.sampled_from(wz.METHODS), st.data())
+def test_identities_random_systems(seed, square, method, data):
     n, p, q, r = data.draw(canonical_dims(square=square, max_n=5))
     A, E, C, z = canonical_system(seed, n, p, q, r)
-    d = wz.design(model(A, E, C), "wz", {"speedup": 1})
+    d = wz.design(model(A, E, C), "wz", {"speedup": 1, "method": method})
     check_wz(d, A, E, C)
+    assert d.report["construction"] == method and d.report["fallback"] is None
     if z.size:                   # the region contains the zeros (they stay in the sliding motion)
         assert d.scalars["alpha"] < -np.max(z.real)
 
 
-def test_dc_motor_load_torque_channel():
+@pytest.mark.parametrize("method", wz.METHODS)
+def test_dc_motor_load_torque_channel(method):
     m = motor()
-    d = wz.design(m, "rsmo", MOTOR)
+    d = wz.design(m, "rsmo", {**MOTOR, "method": method})
     check_wz(d, m.A, m.E_d, m.C)
     assert d.report["channel"] == "E_d" and d.report["channels"] == ["ML"]
     assert d.scalars["rho"] == pytest.approx(0.25) and d.scalars["bound"] == 0.2
@@ -77,7 +79,7 @@ def test_dc_motor_load_torque_channel():
     assert d.scalars["radius"] == pytest.approx(20 * np.max(np.abs(lam)), rel=1e-12)
     # C = I, E_d = [0; -1/J]: F' = P E_d and W = E_d^+ = [0, -J]
     assert np.allclose(d.matrices["W"], [[0.0, -0.0192]], atol=1e-15)
-    assert d.report["status"] == "optimal"
+    assert d.report["status"] == {"lmi": "optimal", "canonical": "constructed"}[method]
 
 
 def test_dc_motor_default_channel_is_the_actuator_fault():
@@ -174,7 +176,7 @@ def test_solver_status_is_checked(monkeypatch):
     with pytest.raises(SolverError, match=r"constrained Lyapunov problem \(Walcott–Żak\) fails: "
                                           r"clarabel status 'infeasible'.*tried decay rate alpha "
                                           r"= 38.1"):
-        wz.design(motor(), "rsmo", MOTOR)
+        wz.design(motor(), "rsmo", {**MOTOR, "method": "lmi"})
 
 
 def test_cvxpy_is_imported_only_when_solving():

@@ -233,7 +233,7 @@ def identities(A, E, C, T, G_l, G_n, P_0, A_0) -> dict[str, float]:
 
 def _report(plant, cf, A22s, P0, G_l, G_n, gamma, poles, rho, delta, ch) -> dict:
     A, C, E = plant.A, plant.C, ch.E
-    n, p = plant.n, plant.p
+    p = plant.p
     eig0 = np.linalg.eigvals(A - G_l @ C)
     requested = np.concatenate([cf.zeros, cf.sliding_poles, np.asarray(poles, complex)])
     ids = identities(A, E, C, cf.T, G_l, G_n, P0, A - G_l @ C)

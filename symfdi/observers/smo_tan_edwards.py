@@ -62,11 +62,12 @@ from symfdi.observers._options import check_keys, check_rate, parse_positive
 from symfdi.observers import _warnings
 from symfdi.observers.base import Design
 from symfdi.observers.smo_edwards_spurgeon import DEFAULT_DELTA, DEFAULT_RHO, identities
+from symfdi.observers.smo_walcott_zak import METHODS, parse_method
 
-__all__ = ["KEYS", "KIND", "conditions", "validate", "design"]
+__all__ = ["KEYS", "KIND", "METHODS", "conditions", "validate", "design"]
 
 KIND = "smo-tan-edwards"
-KEYS = frozenset({"alpha", "rho", "delta", "faults"})
+KEYS = frozenset({"alpha", "rho", "delta", "faults", "method"})
 
 #: The default alpha is DEFAULT_SPEEDUP × the slowest plant rate (as smo-walcott-zak's
 #: default speedup), capped at half the decay of the slowest invariant zero.
@@ -93,6 +94,7 @@ def validate(plant: LinearModel, options: Mapping[str, Any]) -> tuple[Condition,
              if "alpha" in options else None)
     parse_positive(options.get("rho", DEFAULT_RHO), "rho")
     parse_positive(options.get("delta", DEFAULT_DELTA), "delta", allow_zero=True)
+    parse_method(options)
     conds = conditions(plant_c, options)
     if alpha is not None and all(c.holds for c in conds):
         _alpha(plant_c.A, cn.output_form(plant_c.A, ch.E, plant_c.C).zeros, alpha)
@@ -136,6 +138,8 @@ def design(plant: LinearModel, name: str, options: Mapping[str, Any], *,
                  if "alpha" in options else None)
     rho = parse_positive(options.get("rho", DEFAULT_RHO), "rho")
     delta = parse_positive(options.get("delta", DEFAULT_DELTA), "delta", allow_zero=True)
+    method = parse_method(options)
+    _lmi.margin_eps(np.zeros((1, 1)), solver)     # an unknown solver: ValueError, either method
     conds = require(name, conditions(plant_c, options))
     A, C, E = plant_c.A, plant_c.C, ch.E
     n, p, q = plant_c.n, plant_c.p, ch.q
@@ -159,32 +163,20 @@ def design(plant: LinearModel, name: str, options: Mapping[str, Any], *,
                             f"{cn.fmt_values(zeros)} are eigenvalues of the sliding motion)",
                             key="alpha")
         check_rate(alpha, "alpha", float(np.linalg.norm(A, 2)), "the decay rate alpha =")
-    Ab, Cb = form.A, form.C
-    P, Y, info, eps = _solve(name, Ab, Cb, k, q, alpha, solver)
-    Gbar = np.linalg.solve(P, Y)
-    P11, P12, P22 = P[:k, :k], P[:k, k:], P[k:, k:]
-    L = np.linalg.solve(P11, P12) if k else np.zeros((0, p))
-    L[:, p - q:] = 0.0                      # exact zeros of P12 give exact zeros of L
-    P0s = P22 - P12.T @ L if k else P22
-    P0 = form.T0 @ P0s @ form.T0.T
-    P0 = (P0 + P0.T) / 2
-    # The LMI is homogeneous in (P, Y): scale so that ‖P_0‖₂ = 1 (G_l and L do not
-    # change), which gives delta the meaning of a boundary layer on ‖P_0 e_y‖ ≈ ‖e_y‖.
-    c = float(np.linalg.norm(P0, 2))
-    P, Y, P0 = P / c, Y / c, P0 / c
-    T, Tinv = cn.l_transform(form, L)
-    G_l = form.T2inv @ Gbar
+    got, fallback = _canonical(A, E, C, alpha) if method == "canonical" else (None, None)
+    if got is None:
+        got = _lmi_path(name, form, A, C, k, q, alpha, solver)
+    T, Tinv, G_l, L, P0, Pfull, mg, solved = got
+    eps = solved.pop("eps")
     gamma = float(np.linalg.norm(C @ E, 2))
     G_n = gamma * Tinv @ np.vstack([np.zeros((k, p)), np.eye(p)])
     A0 = A - G_l @ C
     W = cn.reconstruction_gain(C @ E, gamma)
     # checks, recomputed from the recovered matrices
-    mg = _lmi.margins(P, Ab - Gbar @ Cb, alpha=alpha, radius=None)
     At0 = T @ A0 @ Tinv
     A22s = At0[k:, k:]
     H0 = P0 @ A22s + A22s.T @ P0 + 2 * alpha * P0
     sliding = np.linalg.eigvals((T @ A @ Tinv)[:k, :k]) if k else np.zeros(0, complex)
-    Pfull = form.T2.T @ P @ form.T2
     wz_res = float(np.linalg.norm(Pfull @ E - C.T @ (P0 @ C @ E), 2)
                    / np.linalg.norm(Pfull @ E, 2))
     gn_res = float(np.linalg.norm(Pfull @ G_n - gamma * C.T @ P0, 2)
@@ -195,25 +187,23 @@ def design(plant: LinearModel, name: str, options: Mapping[str, Any], *,
             and mg["decay_lmi_max_eig"] < 0 and p0min > 0):
         raise _lmi.solver_failure(
             name, "Tan–Edwards LMI",
-            f"clarabel returned 'optimal' but the recovered matrices fail the checks: "
+            f"{solved['solver'] or 'the canonical construction'} returned 'optimal' but the "
+            f"recovered matrices fail the checks: "
             f"lambda_min(P) = {mg['P_min_eig']:.3g}, lambda_max(A_0' P + P A_0 + 2 alpha P) = "
             f"{mg['decay_lmi_max_eig']:.3g}, lambda_min(P_0) = {p0min:.3g}; tried {tried}")
     report = {
-        "method": "Tan & Edwards 2001 LMI in the canonical coordinates, P12 = [P121 0]",
+        "method": ("Tan & Edwards 2001 LMI in the canonical coordinates, P12 = [P121 0]"
+                   if solved["construction"] == "lmi" else
+                   "canonical form (Edwards & Spurgeon 1998 §6): Riccati sliding motion, "
+                   "P = T' diag(c P1, I) T, least-effort gain"),
+        **solved,
+        "fallback": fallback,
+        "gain_norm": float(np.linalg.norm(G_l, 2)),
         "fault_channels": list(ch.names),
         "sensor_faults_left_out": list(ch.skipped),
         "invariant_zeros": cn.pairs(zeros),
         "alpha": alpha,
         "eps": eps,
-        "solver": info.solver,
-        "status": info.status,
-        "solver_attempts": list(info.attempts),
-        "solve_time_s": info.solve_time,
-        "total_time_s": info.total_time,
-        "compile_time_s": info.compile_time,
-        "build_time_s": info.build_time,
-        "cached_problem": info.cached,
-        "objective": info.objective,
         "margins": mg,
         "sliding_poles": cn.pairs(sliding),
         "A22s_poles": cn.pairs(np.linalg.eigvals(A22s)),
@@ -237,6 +227,61 @@ def design(plant: LinearModel, name: str, options: Mapping[str, Any], *,
         scalars={"rho": rho, "delta": delta, "alpha": alpha},
         observer_poles=np.linalg.eigvals(A0), conditions=conds, report=report,
         error_dynamics=A0, extra=cut, discrete_possible=False)
+
+
+def _canonical(A, E, C, alpha: float):
+    """The structural construction (:mod:`symfdi.observers._structural`) as
+    ``(the tuple of _lmi_path (P_0 = I), None)``, or ``(None, why)`` where it breaks
+    down or its P does not certify the decay rate (the caller then solves the LMI
+    and reports ``why`` as ``report["fallback"]``)."""
+    import time
+
+    from symfdi.observers import _structural
+
+    t0 = time.perf_counter()
+    try:
+        con = _structural.construct(A, E, C, alpha)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        return None, f"canonical construction broke down ({exc}); solved the LMI"
+    p = C.shape[0]
+    mg = _lmi.margins(con.P, A - con.G @ C, alpha=alpha, radius=None)
+    if not (mg["P_min_eig"] > 0 and mg["lyapunov_max_eig"] < 0
+            and mg["decay_lmi_max_eig"] < 0):
+        return None, (f"canonical construction failed its checks (lambda_min(P) = "
+                      f"{mg['P_min_eig']:.3g}, lambda_max decay LMI "
+                      f"{mg['decay_lmi_max_eig']:.3g}); solved the LMI")
+    solved = {"construction": "canonical", "solver": None, "status": "constructed",
+              "solver_attempts": [], "solve_time_s": 0.0,
+              "total_time_s": time.perf_counter() - t0, "compile_time_s": 0.0,
+              "build_time_s": 0.0, "cached_problem": False, "objective": None, "eps": 0.0,
+              "canonical": _structural.summary(con)}
+    return (con.T, con.Tinv, con.G, con.L, np.eye(p), con.P, mg, solved), None
+
+
+def _lmi_path(name: str, form, A, C, k: int, q: int, alpha: float, solver: str):
+    """The Tan–Edwards LMI: ``(T, T⁻¹, G_l, L, P_0, P, margins, report entries)``."""
+    p = C.shape[0]
+    Ab, Cb = form.A, form.C
+    P, Y, info, eps = _solve(name, Ab, Cb, k, q, alpha, solver)
+    Gbar = np.linalg.solve(P, Y)
+    P11, P12, P22 = P[:k, :k], P[:k, k:], P[k:, k:]
+    L = np.linalg.solve(P11, P12) if k else np.zeros((0, p))
+    L[:, p - q:] = 0.0                      # exact zeros of P12 give exact zeros of L
+    P0s = P22 - P12.T @ L if k else P22
+    P0 = form.T0 @ P0s @ form.T0.T
+    P0 = (P0 + P0.T) / 2
+    # The LMI is homogeneous in (P, Y): scale so that ‖P_0‖₂ = 1 (G_l and L do not
+    # change), which gives delta the meaning of a boundary layer on ‖P_0 e_y‖ ≈ ‖e_y‖.
+    c = float(np.linalg.norm(P0, 2))
+    P, P0 = P / c, P0 / c
+    T, Tinv = cn.l_transform(form, L)
+    mg = _lmi.margins(P, Ab - Gbar @ Cb, alpha=alpha, radius=None)
+    solved = {"construction": "lmi", "solver": info.solver, "status": info.status,
+              "solver_attempts": list(info.attempts), "solve_time_s": info.solve_time,
+              "total_time_s": info.total_time, "compile_time_s": info.compile_time,
+              "build_time_s": info.build_time, "cached_problem": info.cached,
+              "objective": info.objective, "eps": eps}
+    return T, Tinv, form.T2inv @ Gbar, L, P0, form.T2.T @ P @ form.T2, mg, solved
 
 
 def _solve(name: str, A: np.ndarray, C: np.ndarray, k: int, q: int, alpha: float,

@@ -83,10 +83,12 @@ from symfdi.observers._options import (check_keys, check_rate, parse_poles, pars
 from symfdi.observers import _warnings
 from symfdi.observers.base import Design, DesignWarning
 
-__all__ = ["KEYS", "KIND", "conditions", "validate", "design", "region"]
+__all__ = ["KEYS", "KIND", "METHODS", "conditions", "validate", "design", "region",
+           "parse_method"]
 
 KIND = "smo-walcott-zak"
-KEYS = frozenset({"poles", "speedup", "rho", "eta", "bound", "delta", "E", "faults"})
+KEYS = frozenset({"poles", "speedup", "rho", "eta", "bound", "delta", "E", "faults", "method"})
+METHODS = ("canonical", "lmi")
 
 DEFAULT_SPEEDUP = 10.0
 DEFAULT_ETA = 0.1
@@ -205,7 +207,18 @@ def _gains(options: Mapping[str, Any]):
     else:
         rho = bound + eta if bound is not None else DEFAULT_RHO
     delta = parse_positive(options.get("delta", 0.0), "delta", allow_zero=True)
+    parse_method(options)
     return rho, eta, bound, delta
+
+
+def parse_method(options: Mapping[str, Any]) -> str:
+    """``method``: ``"lmi"`` (default: the kind's convex program, as before) or
+    ``"canonical"`` (the structural construction of :mod:`symfdi.observers._structural`,
+    re-verified, falling back to the LMI where it fails a check)."""
+    m = options.get("method", "lmi")
+    if m not in METHODS:
+        raise SpecError(f"must be \"canonical\" or \"lmi\", got {m!r}", key="method")
+    return m
 
 
 def design(plant: LinearModel, name: str, options: Mapping[str, Any], *,
@@ -236,44 +249,46 @@ def design(plant: LinearModel, name: str, options: Mapping[str, Any], *,
     zeros = next(c.data["zeros"] for c in conds if "zeros" in c.data)
     A, C, E = plant_c.A, plant_c.C, ch.E
     alpha, radius, note = region(A, zeros, options)
-    P, G, F, info, eps = _solve(name, A, C, E, alpha, radius, solver)
-    # (P, Y, F) is homogeneous: scale to ‖F‖₂ = 1 (G does not change), so that delta is a
-    # boundary layer on ‖F e_y‖ in output units.
-    c = float(np.linalg.norm(F, 2))
-    P, F = P / c, F / c
-    A0 = A - G @ C
-    mg = _lmi.margins(P, A0, alpha=alpha, radius=radius)
-    PE = P @ E
-    eq_res = float(np.linalg.norm(PE - C.T @ F.T, 2) / np.linalg.norm(PE, 2))
-    tried = f"decay rate alpha = {alpha:.6g}, radius r = {radius:.6g}, margin eps = {eps:.3g}"
-    if not (mg["P_min_eig"] > 0 and mg["lyapunov_max_eig"] < 0 and mg["decay_lmi_max_eig"] < 0
-            and mg.get("disk_max_eig", -1.0) < 0 and eq_res <= EQUALITY_TOL):
-        raise _lmi.solver_failure(
-            name, "constrained Lyapunov problem (Walcott–Żak)",
-            f"clarabel returned 'optimal' but the recovered matrices fail the checks: "
-            f"lambda_min(P) = {mg['P_min_eig']:.3g}, lambda_max(A_0' P + P A_0 + 2 alpha P) = "
-            f"{mg['decay_lmi_max_eig']:.3g}, disk {mg.get('disk_max_eig', float('nan')):.3g}, "
-            f"|P E - C' F'|/|P E| = {eq_res:.3g}; tried {tried}")
+    method = parse_method(options)
+    _lmi.margin_eps(np.zeros((1, 1)), solver)     # an unknown solver: ValueError, either method
+    got, fallback = None, None
+    if method == "canonical":
+        got, fallback = _canonical(A, C, E, alpha, radius)
+    if got is None:
+        P, G, F, info, eps = _solve(name, A, C, E, alpha, radius, solver)
+        got = _checked_candidate(A, C, E, P, G, F, alpha, radius, disk=True)
+        ok, P, F, A0, mg, eq_res = got
+        if not ok:
+            tried = (f"decay rate alpha = {alpha:.6g}, radius r = {radius:.6g}, "
+                     f"margin eps = {eps:.3g}")
+            raise _lmi.solver_failure(
+                name, "constrained Lyapunov problem (Walcott–Żak)",
+                f"clarabel returned 'optimal' but the recovered matrices fail the checks: "
+                f"lambda_min(P) = {mg['P_min_eig']:.3g}, lambda_max(A_0' P + P A_0 + 2 alpha "
+                f"P) = {mg['decay_lmi_max_eig']:.3g}, disk "
+                f"{mg.get('disk_max_eig', float('nan')):.3g}, |P E - C' F'|/|P E| = "
+                f"{eq_res:.3g}; tried {tried}")
+        solved = _lmi_report(info, eps)
+    else:
+        _, P, F, A0, mg, eq_res = got[0]
+        G, solved = got[1], got[2]
     W = np.linalg.solve(E.T @ E, E.T)
+    eps = solved.pop("eps")
     report = {
-        "method": "constrained Lyapunov LMI (Walcott & Zak 1988; Edwards & Spurgeon 1998 "
-                  "ch. 6), Y = P G, P in {N_c' P E = 0}",
+        "method": ("constrained Lyapunov LMI (Walcott & Zak 1988; Edwards & Spurgeon 1998 "
+                   "ch. 6), Y = P G, P in {N_c' P E = 0}" if solved["construction"] == "lmi"
+                   else "canonical form (Edwards & Spurgeon 1998 §6): Riccati sliding motion, "
+                        "P = T' diag(c P1, I) T, least-effort gain"),
+        **solved,
+        "fallback": fallback,
         "channel": ch.source,
         "channels": list(ch.names),
         "sensor_faults_left_out": list(ch.skipped),
         "invariant_zeros": cn.pairs(zeros),
         "region": {"alpha": alpha, "radius": radius, "eps": eps},
         "region_note": note,
-        "solver": info.solver,
-        "status": info.status,
-        "solve_time_s": info.solve_time,
-        "total_time_s": info.total_time,
-        "compile_time_s": info.compile_time,
-        "build_time_s": info.build_time,
-        "cached_problem": info.cached,
-        "objective": info.objective,
-        "solver_attempts": list(info.attempts),
         "margins": mg,
+        "gain_norm": float(np.linalg.norm(G, 2)),
         "equality_residual": eq_res,
         "smoothing_sensitivity": cn.smoothing_sensitivity(A0, E, F, C, E, np.eye(E.shape[1])),
         "smoothing_note": "steady |xi - xi_hat| ~ smoothing_sensitivity * delta * |xi| / "
@@ -293,6 +308,61 @@ def design(plant: LinearModel, name: str, options: Mapping[str, Any], *,
                             scalars=scalars, observer_poles=np.linalg.eigvals(A0),
                             conditions=conds, report=report, error_dynamics=A0,
                             extra=_cut(A, options, alpha, radius), discrete_possible=False)
+
+
+def _checked_candidate(A, C, E, P, G, F, alpha: float, radius: float, *, disk: bool):
+    """``(ok, P, F, A_0, margins, equality residual)`` of a candidate (P, G, F), P and F
+    scaled to ``‖F‖₂ = 1`` (the problem is homogeneous; G does not change), every
+    condition recomputed from the matrices: P > 0, the Lyapunov and decay-rate
+    inequalities, ``P E = Cᵀ Fᵀ`` to :data:`EQUALITY_TOL`, and the radius: the disk LMI
+    with ``disk`` (the LMI's certificate), else the spectral radius of A_0 below r."""
+    c = float(np.linalg.norm(F, 2))
+    P, F = P / c, F / c
+    A0 = A - G @ C
+    mg = _lmi.margins(P, A0, alpha=alpha, radius=radius if disk else None)
+    PE = P @ E
+    eq_res = float(np.linalg.norm(PE - C.T @ F.T, 2) / np.linalg.norm(PE, 2))
+    in_disk = mg["disk_max_eig"] < 0 if disk else mg["spectral_radius"] < radius
+    ok = bool(mg["P_min_eig"] > 0 and mg["lyapunov_max_eig"] < 0
+              and mg["decay_lmi_max_eig"] < 0 and in_disk and eq_res <= EQUALITY_TOL)
+    return ok, P, F, A0, mg, eq_res
+
+
+def _canonical(A, C, E, alpha: float, radius: float):
+    """The structural construction (:func:`symfdi.observers._structural.construct`),
+    checked; returns ``((candidate), G, report entries), None`` or, where it breaks
+    down or fails a check, ``None, why`` (the caller then solves the LMI)."""
+    import time
+
+    from symfdi.observers import _structural
+
+    t0 = time.perf_counter()
+    try:
+        con = _structural.construct(A, E, C, alpha, radius=radius)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        return None, f"canonical construction broke down ({exc}); solved the LMI"
+    F = np.linalg.solve(C @ C.T, C @ con.P @ E).T
+    cand = _checked_candidate(A, C, E, con.P, con.G, F, alpha, radius, disk=False)
+    if not cand[0]:
+        mg = cand[4]
+        return None, (f"canonical construction failed its checks (lambda_max decay LMI "
+                      f"{mg['decay_lmi_max_eig']:.3g}, spectral radius "
+                      f"{mg['spectral_radius']:.6g} against r = {radius:.6g}); solved the LMI")
+    info = {"construction": "canonical", "solver": None, "status": "constructed",
+            "solve_time_s": 0.0, "total_time_s": time.perf_counter() - t0,
+            "compile_time_s": 0.0, "build_time_s": 0.0, "cached_problem": False,
+            "objective": None, "solver_attempts": [], "eps": 0.0,
+            "canonical": _structural.summary(con)}
+    return (cand, con.G, info), None
+
+
+def _lmi_report(info, eps: float) -> dict:
+    """The report entries of a solved LMI."""
+    return {"construction": "lmi", "solver": info.solver, "status": info.status,
+            "solve_time_s": info.solve_time, "total_time_s": info.total_time,
+            "compile_time_s": info.compile_time, "build_time_s": info.build_time,
+            "cached_problem": info.cached, "objective": info.objective,
+            "solver_attempts": list(info.attempts), "eps": eps}
 
 
 def _solve(name: str, A, C, E, alpha: float, radius: float | None, solver: str):
