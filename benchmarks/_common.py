@@ -17,7 +17,30 @@ from typing import Any, Callable
 import numpy as np
 
 __all__ = ["machine", "best_time", "observer_problem", "riccati_problem", "Section",
-           "fmt", "table", "loglog_slope", "random_stable_plant", "random_lmi_plant"]
+           "fmt", "table", "loglog_slope", "random_stable_plant", "random_lmi_plant",
+           "DEFAULT_BLAS_THREADS", "blas_threads"]
+
+
+def _default_blas_threads() -> int:
+    """numpy's BLAS threads per call as the process starts (before any limit)."""
+    try:
+        from threadpoolctl import threadpool_info
+        return max([i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+                   or [1])
+    except ImportError:
+        return 1
+
+
+#: The libraries' default BLAS threads per call on this machine (taken when this
+#: module is imported, before run.py limits them to one).
+DEFAULT_BLAS_THREADS = _default_blas_threads()
+
+
+def blas_threads(k: int):
+    """A context with ``k`` BLAS threads per call in every BLAS loaded (numpy's,
+    scipy's, slycot's), whatever limit is set around it; restored on exit."""
+    from symfdi._numerics import _blas_controller
+    return _blas_controller().limit(limits=k, user_api="blas")
 
 
 #: Where RESULTS.md, results.json and the plots go: benchmarks/ for the whole

@@ -7,6 +7,17 @@ one input) with a Luenberger observer at the benchmark poles and a Kalman
 observer with its defaults (Q = I, R = I, G = I).  Both programs run as
 fresh processes of the same interpreter; the time is the best of several
 runs, wall clock from this process.
+
+Second, the equations of the DC motor (design/dc_motor.toml's plant) with its
+Luenberger observer and its discrete Kalman observer, against
+benchmarks/octave_design.m doing the same steps in Octave (hand-coded
+Jacobian, place, c2d, dlqe, JSON files), when ``octave`` is on the PATH, with
+the bare imports of Python + numpy + scipy.linalg + CasADi (what any Python
+program doing this needs) beside them.
+
+Every Python process reads compiled bytecode, as an installed package does:
+``PYTHONPYCACHEPREFIX`` points at a temporary folder filled by one warm-up run
+(the source tree stays free of ``__pycache__``).
 """
 
 from __future__ import annotations
@@ -64,18 +75,74 @@ kind = "kalman"
 """)
 
 
+#: The environment of the timed processes (``_use_pycache``).
+ENV = dict(os.environ)
+ROUNDS_EQUATIONS = 7
+FLOOR = "import numpy, scipy.linalg, casadi"
+
+
+def _use_pycache(folder: Path) -> None:
+    """Compiled bytecode for every timed process, written under ``folder``."""
+    ENV.clear()
+    ENV.update({k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"})
+    ENV["PYTHONPYCACHEPREFIX"] = str(folder)
+
+
 def _time(cmd, cwd, out_dir) -> tuple[float, int, str]:
     shutil.rmtree(out_dir, ignore_errors=True)
     t0 = time.perf_counter()
-    p = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True,
-                       env={**os.environ, "PYTHONDONTWRITEBYTECODE": "1"})
+    p = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, env=ENV)
     return time.perf_counter() - t0, p.returncode, (p.stderr or "")[-300:]
+
+
+def write_equation_spec(path: Path) -> None:
+    """design/dc_motor.toml's plant (equations) with its Luenberger observer and its
+    discrete Kalman observer only (what benchmarks/octave_design.m does)."""
+    text = (ROOT / "design" / "dc_motor.toml").read_text()
+    plant = text[:text.index("\n[observers.")]
+    path.write_text(plant + """
+[observers.luenberger]
+kind = "luenberger"
+speedup = 10
+
+[observers.kalman]
+kind = "kalman"
+time = "discrete"
+Q = [1.7e-4, 6.8e-6]
+R = [1.0e-4, 1.0e-2]
+""")
+
+
+def _equations(cli, work: Path) -> dict:
+    """Best (and median) of ``ROUNDS_EQUATIONS`` interleaved rounds: ``symfdi design``
+    of the equation spec, the Octave script (when on the PATH), the bare imports."""
+    spec = work / "dc_motor_lk.toml"
+    write_equation_spec(spec)
+    cmds = {"symfdi": (cli + ["design", str(spec), "--out", str(work / "e1")], work / "e1"),
+            "floor": ([sys.executable, "-c", FLOOR], work / "e0")}
+    octave = shutil.which("octave")
+    if octave:
+        cmds["octave"] = ([octave, "--no-gui", "--norc", "-q", str(HERE / "octave_design.m"),
+                           str(work / "e2")], work / "e2")
+    times = {k: [] for k in cmds}
+    rcs = {}
+    for _ in range(ROUNDS_EQUATIONS):
+        for k, (cmd, out) in cmds.items():
+            t, rcs[k], err = _time(cmd, work, out)
+            times[k].append(t)
+    d = {k: {"best": min(v), "median": float(np.median(v)), "rc": rcs[k]}
+         for k, v in times.items()}
+    if octave:
+        d["ratio"] = d["symfdi"]["best"] / d["octave"]["best"]
+        d["floor_ratio"] = d["floor"]["best"] / d["octave"]["best"]
+    d["imports"], d["imports_total"] = _design_importtime(spec, work)
+    return d
 
 
 def importtime(cli_cmd_module: str = "symfdi.cli", top: int = 12):
     """Parse ``python -X importtime -c 'import symfdi.cli'`` (µs)."""
     p = subprocess.run([sys.executable, "-X", "importtime", "-c", f"import {cli_cmd_module}"],
-                       capture_output=True, text=True)
+                       capture_output=True, text=True, env=ENV)
     rows = []
     for line in p.stderr.splitlines():
         if not line.startswith("import time:") or "cumulative" in line:
@@ -91,7 +158,7 @@ def _design_importtime(spec: Path, cwd: Path, top: int = 10):
     code = ("import sys; from symfdi.cli import main; "
             f"sys.exit(main(['design', {str(spec)!r}, '--out', {str(cwd / 'imp')!r}]))")
     p = subprocess.run([sys.executable, "-X", "importtime", "-c", code], capture_output=True,
-                       text=True, cwd=cwd)
+                       text=True, cwd=cwd, env=ENV)
     rows = []
     for line in p.stderr.splitlines():
         if not line.startswith("import time:") or "cumulative" in line:
@@ -112,7 +179,9 @@ def run() -> Section:
         return sec
     work = Path(tempfile.mkdtemp(prefix="symfdi_bench_cli_"))
     rows, data = [], []
+    _use_pycache(work / "pycache")
     try:
+        eq = _equations(cli, work)      # its first round also fills the bytecode cache
         for n in NS:
             spec = work / f"bench{n}.toml"
             write_spec(spec, n)
@@ -144,7 +213,8 @@ def run() -> Section:
     finally:
         shutil.rmtree(work, ignore_errors=True)
     sec.data = {"latency": data, "import_symfdi_cli_us": total,
-                "import_top_cumulative": by_cum, "design_run_imports": design_tops}
+                "import_top_cumulative": by_cum, "design_run_imports": design_tops,
+                "equations": eq}
     sec.text = "\n".join([
         "`symfdi design spec.toml` (matrices plant, Luenberger at the benchmark poles + "
         "Kalman with defaults) against `python benchmarks/plain_scipy_design.py` doing the "
@@ -165,5 +235,38 @@ def run() -> Section:
         "",
         table(["module", "cumulative [ms]"],
               [[f"`{nm}`", fmt(c / 1e3, ".1f")] for s, c, nm, _ in design_tops]),
+        "",
+        *_equations_text(eq),
     ])
     return sec
+
+
+def _equations_text(eq: dict) -> list[str]:
+    rows = [[name, fmt(eq[k]["best"]), fmt(eq[k]["median"]),
+             fmt(eq[k]["best"] / eq["octave"]["best"], ".2f") if "octave" in eq else "–",
+             str(eq[k]["rc"])]
+            for k, name in (("symfdi", "`symfdi design` (equations: CasADi Jacobian)"),
+                            ("octave", "Octave 7 script `benchmarks/octave_design.m`"),
+                            ("floor", f"`python -c \"{FLOOR}\"` alone"))
+            if k in eq]
+    verdict = (f"{'✅' if eq['ratio'] <= 2.5 and eq['symfdi']['rc'] == 0 else '❌'} symfdi / "
+               f"Octave = {eq['ratio']:.2f} (target ≤ 2.5); the bare Python imports alone are "
+               f"{eq['floor_ratio']:.2f}× the Octave script"
+               if "ratio" in eq else "Octave not on the PATH: not compared")
+    return [
+        "The DC motor from its equations (design/dc_motor.toml's plant, Luenberger at 10× "
+        "the plant poles, discrete Kalman on the 1 ms ZOH model) against an Octave script "
+        "doing the same steps (Jacobian coded by hand, `place`, `c2d`, `dlqe`, JSON "
+        f"files); best and median of {ROUNDS_EQUATIONS} interleaved rounds of fresh "
+        "processes:",
+        "",
+        table(["program", "best [s]", "median [s]", "best / Octave", "exit"], rows),
+        "",
+        f"- {verdict}.",
+        "",
+        "What that `symfdi design` run imports (top level, cumulative; "
+        f"`python -X importtime`, {eq['imports_total'] / 1e3:.0f} ms in all):",
+        "",
+        table(["module", "cumulative [ms]"],
+              [[f"`{nm}`", fmt(c / 1e3, ".1f")] for s, c, nm, _ in eq["imports"]]),
+    ]

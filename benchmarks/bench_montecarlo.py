@@ -9,6 +9,12 @@ observers (design/dc_motor.toml): realizations × steps per second.
   plant + Luenberger observer per realization (linear observers only: the
   sliding-mode injections are not linear), the residual norm computed from
   its output — what a user would write with python-control (a subset too).
+
+Then the whole ``symfdi simulate design/dc_motor.toml`` process (200
+Monte-Carlo runs, plots) twice with a fresh user cache folder
+(``SYMFDI_CACHE_DIR``, :mod:`symfdi._cache`): the first run designs and
+compiles, the second finds the designs and the Monte-Carlo thresholds in the
+cache (it imports neither the solvers nor JAX).
 """
 
 from __future__ import annotations
@@ -81,6 +87,57 @@ def _control_loop(spec, designs, sc, runs: int):
     return time.perf_counter() - t0
 
 
+def simulate_runs(runs: int = 2) -> list[dict]:
+    """Wall time of ``symfdi simulate design/dc_motor.toml`` run ``runs`` times in a
+    row as fresh processes sharing one new cache folder (bytecode compiled beforehand,
+    as installed)."""
+    import os
+    import shutil
+    import subprocess
+    import sys
+    import tempfile
+
+    work = Path(tempfile.mkdtemp(prefix="symfdi_bench_sim_"))
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env.update(PYTHONPYCACHEPREFIX=str(work / "pycache"), SYMFDI_CACHE_DIR=str(work / "cache"))
+    exe = Path(sys.executable).with_name("symfdi")
+    cli = [str(exe)] if exe.exists() else [sys.executable, "-m", "symfdi.cli"]
+    out = []
+    try:
+        subprocess.run(cli + ["--version"], env={**env, "SYMFDI_CACHE_DIR": "off"},
+                       capture_output=True)
+        subprocess.run([sys.executable, "-c", "import symfdi.simulation.run, "
+                        "symfdi.simulation.batch, symfdi.observers.smo_walcott_zak"],
+                       env={**env, "SYMFDI_CACHE_DIR": "off"}, capture_output=True)
+        for i in range(runs):
+            t0 = time.perf_counter()
+            p = subprocess.run(cli + ["simulate", str(ROOT / "design" / "dc_motor.toml"),
+                                      "--out", str(work / f"sim{i}")],
+                               env=env, capture_output=True, text=True)
+            out.append({"run": i + 1, "time": time.perf_counter() - t0, "rc": p.returncode,
+                        "error": p.stderr[-200:] if p.returncode else ""})
+            print(f"  simulate run {i + 1}: {out[-1]['time']:.3g}s (exit {p.returncode})",
+                  flush=True)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+    return out
+
+
+def _simulate_text(sim: list[dict]) -> list[str]:
+    rows = [[f"{'first' if d['run'] == 1 else 'second'} run", fmt(d["time"]), str(d["rc"])]
+            for d in sim]
+    second = sim[1]["time"] if len(sim) > 1 else float("nan")
+    ok = len(sim) > 1 and second <= 5.0 and all(d["rc"] == 0 for d in sim)
+    return ["", "`symfdi simulate design/dc_motor.toml` (200 Monte-Carlo runs × 1001 "
+            "samples, all five observers, plots), whole process, twice with one fresh "
+            "cache folder: the first designs and compiles, the second reads the designs "
+            "(keyed by the spec's content) and the Monte-Carlo thresholds (keyed by what "
+            "the fault-free runs depend on) from the cache:", "",
+            table(["", "time [s]", "exit"], rows), "",
+            f"- {'✅' if ok else '❌'} second run {second:.3g} s (target ≤ 5 s); first run "
+            f"{sim[0]['time']:.3g} s."]
+
+
 def run(deadline: float | None = None) -> Section:
     sec = Section("Monte-Carlo residual simulation (DC motor, all observers)")
     try:
@@ -104,6 +161,8 @@ def run(deadline: float | None = None) -> Section:
     else:
         out2, t_jax = out, t_first
     ok = all(np.all(np.isfinite(v)) and v.shape == (RUNS, STEPS) for v in out2.values())
+    late = deadline is not None and time.perf_counter() + 3 * t_first > deadline
+    sim = [] if late else simulate_runs()
     t0 = time.perf_counter()
     ref = bs.run_numpy(list(range(NUMPY_RUNS)), seed=1)
     t_np = time.perf_counter() - t0
@@ -125,7 +184,7 @@ def run(deadline: float | None = None) -> Section:
                 "control_runs": CONTROL_RUNS, "control_s": t_ctrl,
                 "rates": {"jax_first": rate_first, "jax": rate_jax, "numpy": rate_np,
                           "control_luenberger_only": rate_ctrl},
-                "jax_vs_numpy_max_rel_diff": agree}
+                "jax_vs_numpy_max_rel_diff": agree, "simulate_cli": sim}
     rows = [
         ["JAX BatchSimulator.run, first call (compile + run)", f"{RUNS} × {STEPS}",
          fmt(t_first), fmt(rate_first, ".3g"), fmt(rate_first / rate_np, ".1f")],
@@ -156,5 +215,7 @@ def run(deadline: float | None = None) -> Section:
         f"difference {agree:.1e}; all outputs finite: {ok}.",
         "- python-control covers the Luenberger observer only (one linear observer); "
         "its rate is per observer, the others are for all observers at once.",
+        *(_simulate_text(sim) if sim else
+          ["", "- `symfdi simulate` first / second run: not run (time budget)."]),
     ])
     return sec

@@ -5,6 +5,12 @@ Plant: random, stable, p = n/4 outputs (≥ 2), one input, one unknown input
 E_d and one actuator fault E_f.  Options per kind are fixed across n
 (``OPTIONS``).  The LMI kinds are taken from the LMI section when it ran
 (Clarabel), else measured here on the sizes that fit the time budget.
+
+Threads: every kind at n = ``THREADS_N`` designed through the public
+``symfdi.design`` (the pipeline: pre-solve checks, then the design) once with
+the machine's default BLAS threads (``_common.DEFAULT_BLAS_THREADS`` per call,
+lifted from the run's one-thread limit) and once with one thread, alternately,
+best of ``THREADS_REPEAT`` each.
 """
 
 from __future__ import annotations
@@ -29,6 +35,14 @@ OPTIONS = {
 }
 LMI_KINDS = ("smo-walcott-zak", "smo-tan-edwards")
 CAP_S = 20.0
+THREADS_N = 100
+THREADS_REPEAT = 7
+#: An LMI kind gets the thread comparison at the first of these orders (all at least
+#: ``symfdi._numerics.SINGLE_THREAD_MIN_N``, where the pipeline pins one thread) whose
+#: time, predicted from its largest n at slope 3, is below the cap (one call each way).
+#: Clarabel links no BLAS of its own; its BLAS work is cvxpy's and the checks'.
+THREADS_LMI_N = (100, 80, 60, 48)
+THREADS_LMI_CAP_S = 15.0
 
 
 def plant(n: int, seed: int = 0):
@@ -129,8 +143,78 @@ def run(lmi_rows=None, deadline: float | None = None) -> Section:
         "Refusals (time of the refusal shown; not used for the slope):" if ref_lines else "",
         *ref_lines,
     ])
+    thr = _threads(kinds, res, deadline)
+    sec.data["threads"] = thr
+    sec.text += "\n\n" + _threads_text(thr)
     _plot(res)
     return sec
+
+
+def _threads(kinds, res, deadline) -> dict:
+    """Per kind at ``THREADS_N``: best time with the default BLAS threads and with one."""
+    import warnings
+
+    import symfdi
+
+    out = {}
+    for k in kinds:
+        rep, n_k = THREADS_REPEAT, THREADS_N
+        if k in LMI_KINDS:      # the largest n from SINGLE_THREAD_MIN_N on that fits the cap
+            ok = [(n, t) for n, t, e in res[k] if not e]
+            fits = [m for m in THREADS_LMI_N if ok and
+                    ok[-1][1] * (m / ok[-1][0]) ** 3 < THREADS_LMI_CAP_S]
+            if not fits:
+                out[k] = {"note": f"not run (predicted over {THREADS_LMI_CAP_S:.0f} s per "
+                                  f"design at n = {THREADS_LMI_N[-1]})"}
+                continue
+            rep, n_k = 1, fits[0]
+        pl = plant(n_k)
+        if deadline is not None and time.perf_counter() > deadline:
+            out[k] = {"note": "not run: time budget"}
+            continue
+        opts = {kk: v for kk, v in OPTIONS[k].items() if kk != "kind"}
+
+        def design():
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                try:
+                    symfdi.design(pl, k, "x", **opts)
+                except Exception as exc:   # noqa: BLE001 - a refusal takes its time too
+                    return f"{type(exc).__name__}: {exc}"[:120]
+        t_def = t_one = np.inf
+        err = design() if k not in LMI_KINDS else None    # warm: imports, caches
+        for _ in range(rep):
+            with _common.blas_threads(_common.DEFAULT_BLAS_THREADS):
+                t0 = time.perf_counter()
+                err = design()
+                t_def = min(t_def, time.perf_counter() - t0)
+            with _common.blas_threads(1):
+                t0 = time.perf_counter()
+                design()
+                t_one = min(t_one, time.perf_counter() - t0)
+        out[k] = {"n": n_k, "default": t_def, "one": t_one, "ratio": t_def / t_one,
+                  "error": err}
+        print(f"  threads {k} n={n_k}: default {t_def:.3g}s, one {t_one:.3g}s", flush=True)
+    return out
+
+
+def _threads_text(thr: dict) -> str:
+    rows = [[k, str(d.get("n", "–")), fmt(d.get("default")), fmt(d.get("one")),
+             fmt(d["ratio"], ".2f") if "ratio" in d else "–",
+             ("✅" if d["ratio"] <= 1.1 else "❌") if "ratio" in d else "",
+             d.get("note") or (f"refused: {d['error']}" if d.get("error") else "")]
+            for k, d in thr.items()]
+    return "\n".join([
+        f"Default BLAS threads ({_common.DEFAULT_BLAS_THREADS} per call, as the libraries "
+        f"start) against one, at n = {THREADS_N}: `symfdi.design` (pre-solve checks + "
+        f"design), alternately, best of {THREADS_REPEAT} each (LMI kinds: one each, at the "
+        f"largest n of {', '.join(map(str, THREADS_LMI_N))} predicted under "
+        f"{THREADS_LMI_CAP_S:.0f} s). The pipeline runs every kind on one thread from n = "
+        "`symfdi._numerics.SINGLE_THREAD_MIN_N` on, so the two should agree:",
+        "",
+        table(["kind", "n", "default threads [s]", "one thread [s]", "default / one",
+               "≤ 1.10", "note"], rows),
+    ])
 
 
 def _plot(res):

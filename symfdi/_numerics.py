@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import math
 
 import numpy as np
 import scipy.linalg as sla
@@ -95,10 +96,13 @@ def relative_error(achieved, requested) -> float:
     """max_i |achieved_i - requested_i| / max(1, |requested_i|) after matching.
 
     Both are multisets of (complex) numbers; they are matched by a linear
-    assignment on |a - r| so that order does not matter.
+    assignment on |a - r| (least total distance) so that order does not
+    matter.  When every achieved value's nearest requested value is a
+    different one, that matching is the assignment (its total is the sum of
+    the row minima, a lower bound of every matching), and scipy.optimize's
+    ``linear_sum_assignment`` (a 0.1–0.3 s import) is called only otherwise
+    (repeated or clustered values).
     """
-    from scipy.optimize import linear_sum_assignment
-
     a = np.asarray(achieved, dtype=complex).ravel()
     r = np.asarray(requested, dtype=complex).ravel()
     if a.size != r.size:
@@ -106,7 +110,11 @@ def relative_error(achieved, requested) -> float:
     if a.size == 0:
         return 0.0
     cost = np.abs(a[:, None] - r[None, :])
-    i, j = linear_sum_assignment(cost)
+    i, j = np.arange(a.size), np.argmin(cost, axis=1)
+    if np.unique(j).size < j.size:
+        from scipy.optimize import linear_sum_assignment
+
+        i, j = linear_sum_assignment(cost)
     return float(np.max(cost[i, j] / np.maximum(1.0, np.abs(r[j]))))
 
 
@@ -119,22 +127,42 @@ def freeze(a: np.ndarray) -> np.ndarray:
 
 def real_schur(A: np.ndarray):
     """Real Schur form ``A = Z T Zᵀ`` and the eigenvalue at each diagonal
-    position (a 2x2 block gives a conjugate pair, + imaginary part first)."""
-    T, Z = sla.schur(A, output="real")
+    position (a 2x2 block gives a conjugate pair, + imaginary part first).
+
+    LAPACK ``dgees`` called directly, with the optimal workspace as
+    ``scipy.linalg.schur`` queries it (the same T and Z, without its
+    argument handling: half the time for the small matrices of a design).
+    """
+    A = np.asarray(A, dtype=float)
     n = A.shape[0]
-    w = np.empty(n, dtype=complex)
-    i = 0
-    while i < n:
-        if i + 1 < n and T[i + 1, i] != 0.0:
-            a, b, c, d = T[i, i], T[i, i + 1], T[i + 1, i], T[i + 1, i + 1]
+    if n == 0 or A.ndim != 2 or A.shape[1] != n:
+        T, Z = sla.schur(A, output="real")
+    else:
+        if not np.all(np.isfinite(A)):
+            raise ValueError("array must not contain infs or NaNs")
+        lwork = int(_dgees(_no_sort, A, lwork=-1)[-2][0])
+        T, _, _, _, Z, _, info = _dgees(_no_sort, A, lwork=lwork)
+        if info < 0:
+            raise ValueError(f"illegal value in {-info}-th argument of internal gees")
+        if info > 0:
+            raise np.linalg.LinAlgError("Schur form not found. Possibly ill-conditioned.")
+    diag, sub, sup = (np.diagonal(T, k).tolist() for k in (0, -1, 1))
+    w = [complex(x) for x in diag]
+    for i, c in enumerate(sub):                     # 2x2 blocks: a conjugate pair
+        if c != 0.0:
+            a, b, d = diag[i], sup[i], diag[i + 1]
             re = (a + d) / 2
-            im = np.sqrt(max(-(b * c) - ((a - d) / 2) ** 2, 0.0))
+            im = math.sqrt(max(-(b * c) - ((a - d) / 2) ** 2, 0.0))
             w[i], w[i + 1] = complex(re, im), complex(re, -im)
-            i += 2
-        else:
-            w[i] = T[i, i]
-            i += 1
+    w = np.array(w, dtype=complex)
     return T, Z, w
+
+
+_dgees = sla.lapack.dgees
+
+
+def _no_sort(*_):
+    return None
 
 
 @functools.cache
@@ -155,6 +183,39 @@ def _blas_controller():
 SINGLE_THREAD_MIN_N = 48
 
 
+class _OneThread:
+    """The process-wide one-thread BLAS limit, shared by nested and concurrent
+    users: the first to enter sets it (threadpoolctl), the last to leave
+    restores the previous limits, and the ones in between cost a counter
+    (a design inside a pipeline that already holds it, a Dask worker thread
+    beside another: the limit is per process, not per thread)."""
+
+    def __init__(self):
+        import threading
+
+        self._lock, self._depth, self._limit = threading.Lock(), 0, None
+
+    def __enter__(self):
+        with self._lock:
+            if self._depth == 0:
+                self._limit = _blas_controller().limit(limits=1, user_api="blas")
+            self._depth += 1
+        return self
+
+    def __exit__(self, *exc):
+        with self._lock:
+            self._depth -= 1
+            if self._depth == 0:
+                self._limit.restore_original_limits()
+                self._limit = None
+        return False
+
+
+@functools.cache
+def _one_thread() -> _OneThread:
+    return _OneThread()
+
+
 def single_blas_thread(n: int | None = None):
     """A context in which every BLAS loaded in the process runs on one thread.
 
@@ -166,12 +227,13 @@ def single_blas_thread(n: int | None = None):
     call is faster than that competition: at n = 100 the Kalman solve with its
     Newton step and report took 0.14 s with the default two threads per pool
     and 0.034 s with one, on a 2-core machine (scipy's own solve also gains:
-    5.6 s against 6.2 s at n = 400).  The previous limits are
-    restored on exit (threadpoolctl).  With the problem order ``n`` below
+    5.6 s against 6.2 s at n = 400); a whole Luenberger design with its
+    existence checks (``symfdi.design``) took 0.76 s against 0.18 s.  The
+    previous limits are restored when the outermost such context exits
+    (nested ones cost nothing more).  With the problem order ``n`` below
     ``SINGLE_THREAD_MIN_N`` nothing is changed; without ``n`` the limit is
     always set (pole placement, whose sweeps are all small operations).
     """
-    ctl = _blas_controller()
-    if ctl is None or (n is not None and n < SINGLE_THREAD_MIN_N):
+    if (n is not None and n < SINGLE_THREAD_MIN_N) or _blas_controller() is None:
         return contextlib.nullcontext()
-    return ctl.limit(limits=1, user_api="blas")
+    return _one_thread()

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
+from symfdi._numerics import single_blas_thread
 from symfdi.errors import (ConditionError, NotAvailableError, SolverError, SpecError,
                            SymfdiError)
 from symfdi.observers import Design, ObserverKind, get_kind
@@ -27,8 +28,9 @@ if TYPE_CHECKING:  # pragma: no cover
     from symfdi.analysis.conditions import Condition
     from symfdi.spec import ObserverSpec, Spec
 
-__all__ = ["design_all", "design_each", "design_one", "check_all", "check_each",
-           "check_scenario", "select", "raise_errors", "ObserverCheck", "ObserverFailures"]
+__all__ = ["design_all", "design_all_cached", "design_each", "design_one", "check_all",
+           "check_each", "check_scenario", "select", "raise_errors", "ObserverCheck",
+           "ObserverFailures"]
 
 
 @dataclass(frozen=True)
@@ -125,7 +127,9 @@ def _located(spec: "Spec", obs: "ObserverSpec", exc: Exception) -> SymfdiError:
 
 def _validate(spec: "Spec", obs: "ObserverSpec", kind: ObserverKind) -> tuple["Condition", ...]:
     try:
-        return tuple(kind.validate(spec.model_for(obs), obs.options))
+        model = spec.model_for(obs)
+        with single_blas_thread(model.n):
+            return tuple(kind.validate(model, obs.options))
     except (SpecError, np.linalg.LinAlgError) as exc:
         raise _located(spec, obs, exc) from None
 
@@ -133,16 +137,23 @@ def _validate(spec: "Spec", obs: "ObserverSpec", kind: ObserverKind) -> tuple["C
 def design_one(spec: "Spec", obs: "ObserverSpec") -> Design:
     """Design one observer of ``spec``: the pre-solve step (the kind's ``validate``,
     as ``check`` runs it), its conditions required, then the solve; errors carry the
-    file and key."""
+    file and key.  Both steps run their dense linear algebra on one BLAS thread
+    (:func:`symfdi._numerics.single_blas_thread`, from order
+    ``SINGLE_THREAD_MIN_N`` on): with the default of one thread per core and
+    per library, the SVDs and eigendecompositions of the conditions made
+    ``symfdi.design`` at n = 100 1.2–5× slower on 2 cores (Luenberger 0.76 s
+    against 0.18 s)."""
     kind = _kind(spec, obs)
-    conds = _validate(spec, obs, kind)
-    failed = [c for c in conds if not c.holds]
-    if failed:
-        raise ConditionError(obs.name, failed, conds)
-    try:
-        return kind.design(spec.model_for(obs), obs.name, obs.options)
-    except (SpecError, ConditionError, np.linalg.LinAlgError) as exc:
-        raise _located(spec, obs, exc) from None
+    conds = _validate(spec, obs, kind)       # model_for's errors located there
+    model = spec.model_for(obs)
+    with single_blas_thread(model.n):
+        failed = [c for c in conds if not c.holds]
+        if failed:
+            raise ConditionError(obs.name, failed, conds)
+        try:
+            return kind.design(model, obs.name, obs.options)
+        except (SpecError, ConditionError, np.linalg.LinAlgError) as exc:
+            raise _located(spec, obs, exc) from None
 
 
 def design_each(spec: "Spec") -> tuple[tuple[Design, ...], tuple[SymfdiError, ...]]:
@@ -163,6 +174,18 @@ def design_all(spec: "Spec") -> tuple[Design, ...]:
     designs, errors = design_each(spec)
     raise_errors(errors, designs)
     return designs
+
+
+def design_all_cached(spec: "Spec") -> tuple[Design, ...]:
+    """:func:`design_all`, kept in the user cache by the content the designs depend on
+    (:mod:`symfdi._cache`: every observer's name, kind, time, options and model, and
+    the versions of symfdi and its libraries), so that ``symfdi simulate`` run again
+    on an unchanged spec does not design (nor import a solver) again.  A design
+    that fails is not stored; the warnings are in each design's ``warnings``."""
+    from symfdi._cache import cached
+
+    content = [(o.name, o.kind, o.time, o.options, spec.model_for(o)) for o in spec.observers]
+    return cached("designs", content, lambda: design_all(spec))
 
 
 def check_each(spec: "Spec") -> tuple[ObserverCheck, ...]:

@@ -11,9 +11,17 @@ then pinned with ``@example``.
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
+import tempfile
 
 from hypothesis import settings
+
+# symfdi's user cache (designs, JAX compilations; symfdi._cache) in a fresh folder of
+# this test run, for the CLI's subprocesses too, never the user's own
+os.environ["SYMFDI_CACHE_DIR"] = tempfile.mkdtemp(prefix="symfdi-test-cache-")
+atexit.register(shutil.rmtree, os.environ["SYMFDI_CACHE_DIR"], True)
 
 settings.register_profile("repeatable", derandomize=True, database=None, print_blob=True)
 settings.register_profile("explore", derandomize=False, print_blob=True)

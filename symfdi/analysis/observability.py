@@ -159,11 +159,37 @@ def _pow2(x):
     return np.exp2(np.round(np.log2(x)))
 
 
+#: Margin on the certificates that a scaling cannot gain ``SCALE_GAIN``
+#: (:func:`_balancing`, :func:`_row_scale`): covers the rounding of the norms.
+_CERT_MARGIN = 1e-9
+
+
+def _similarity_floor(M: np.ndarray) -> float:
+    """A lower bound on ‖D⁻¹ M D‖₁ over every positive diagonal D:
+    ``max_ij sqrt(|m_ij| |m_ji|)`` (the product of the entries (i, j) and
+    (j, i), the diagonal included, is unchanged by the similarity, so one of
+    them keeps at least its square root; no entry exceeds the norm)."""
+    R = np.sqrt(np.abs(M))
+    return float(np.max(R * R.T))
+
+
+def _cannot_gain(M: np.ndarray, floor: float, norm1: float | None = None) -> bool:
+    """No diagonal similarity lowers ‖M‖₁ (``norm1`` when given) by more than
+    ``SCALE_GAIN``: ‖M‖₁ is within that factor of :func:`_similarity_floor`."""
+    if norm1 is None:
+        norm1 = float(np.abs(M).sum(0).max())
+    return floor > 1e-290 and norm1 <= SCALE_GAIN * floor * (1.0 - _CERT_MARGIN)
+
+
 def _balancing(M: np.ndarray) -> np.ndarray:
     """Diagonal d (powers of two) of the Parlett–Reinsch balancing of M
     (``dgebal``, scaling only), or ones when it lowers ‖M‖₁ by at most
-    ``SCALE_GAIN``."""
+    ``SCALE_GAIN``.  ``dgebal`` is skipped when :func:`_similarity_floor`
+    shows that no diagonal similarity can lower ‖M‖₁ by more (the same
+    answer, ones, without the iteration)."""
     if M.shape[0] < 2 or not np.all(np.isfinite(M)):
+        return np.ones(M.shape[0])
+    if _cannot_gain(M, _similarity_floor(M)):
         return np.ones(M.shape[0])
     with np.errstate(invalid="ignore"):   # scipy casts the (unused) scale factors to int
         Mb, (d, _) = sla.matrix_balance(M, permute=False, separate=True)
@@ -174,10 +200,17 @@ def _balancing(M: np.ndarray) -> np.ndarray:
 
 def _row_scale(A: np.ndarray, C: np.ndarray) -> np.ndarray:
     """Row factors s (powers of two) bringing each row of C to ‖A‖₂ where it
-    is off by more than ``SCALE_GAIN`` (ones for A = 0: nothing to compare)."""
+    is off by more than ``SCALE_GAIN`` (ones for A = 0: nothing to compare).
+    ‖A‖₂ (an SVD) is computed only when the bounds ``‖A‖_F / sqrt(rank) ≤
+    ‖A‖₂ ≤ ‖A‖_F`` leave a row's decision open."""
     s = np.ones(C.shape[0])
-    nA = norm2(A)
     r = np.linalg.norm(C, axis=1) if C.size else np.zeros(C.shape[0])
+    F = float(np.linalg.norm(A))
+    lo, hi = F / np.sqrt(max(1, min(A.shape))), F
+    if np.all((r == 0) | ((r <= SCALE_GAIN * lo * (1.0 - _CERT_MARGIN))
+                          & (r * SCALE_GAIN >= hi * (1.0 + _CERT_MARGIN)))):
+        return s
+    nA = norm2(A)
     off = (r > 0) & ((r > SCALE_GAIN * nA) | (r * SCALE_GAIN < nA)) & (nA > 0)
     s[off] = _pow2(nA / r[off])
     return s
@@ -194,6 +227,12 @@ def balance_pair(A, C) -> Scaling:
     n = A.shape[0]
     C = _rows(C, n)
     p = C.shape[0]
+    if n and p and np.all(np.isfinite(A)) and np.all(np.isfinite(C)):
+        # the usual case first: no step can gain (the floor of [[A, 0], [C, 0]] is A's)
+        floor, absA = _similarity_floor(A), np.abs(A).sum(0)
+        if (_cannot_gain(A, floor, float(absA.max())) and not np.any(_row_scale(A, C) != 1.0)
+                and _cannot_gain(A, floor, float((absA + np.abs(C).sum(0)).max()))):
+            return Scaling(np.ones(n), np.ones(p), A.copy(), C.copy())
     d = _balancing(A) if n else np.ones(0)
     s = np.ones(p)
     if p and n:
@@ -202,8 +241,9 @@ def balance_pair(A, C) -> Scaling:
         M[:n, :n] = A / d[:, None] * d
         M[n:, :n] = s[:, None] * C * d
         e = _balancing(M)
-        d, s = d * e[:n], s / e[n:]
-        s = s * _row_scale(A / d[:, None] * d, s[:, None] * C * d)
+        if np.any(e != 1.0) or np.any(s != 1.0):   # else the same rows as above: ones
+            d, s = d * e[:n], s / e[n:]
+            s = s * _row_scale(A / d[:, None] * d, s[:, None] * C * d)
     At = A / d[:, None] * d
     Ct = s[:, None] * C * d if C.size else C.copy()
     return Scaling(d, s, At, Ct)

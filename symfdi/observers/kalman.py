@@ -135,16 +135,33 @@ def _parse_recursive(plant: LinearModel, options: Mapping[str, Any], discrete: b
     return P0
 
 
+#: Entries below this bound (times the order) cannot give an eigenvalue or a
+#: spectral norm that overflows (``|λ| ≤ ‖M‖₂ ≤ n max |m_ij|``).
+_SAFE_ENTRY = 1e300
+
+
+def _surely_finite(M: np.ndarray) -> bool:
+    """Every entry finite and ``n max |m_ij| ≤ _SAFE_ENTRY``: then the
+    eigenvalues and ‖M‖₂ are finite without computing them."""
+    return bool(M.size == 0 or (np.all(np.isfinite(M))
+                                and np.abs(M).max() * max(M.shape) <= _SAFE_ENTRY))
+
+
 def _finite_noise(Q: np.ndarray, R: np.ndarray, G: np.ndarray) -> None:
     """Refuse a noise model whose own numbers overflow: the eigenvalues of Q
     and R, or ``G Q Gᵀ`` (the process-noise covariance the Riccati equation
-    uses), not finite."""
+    uses), not finite.  Moderate entries (:func:`_surely_finite`) pass
+    without a decomposition."""
     with np.errstate(all="ignore"):
         for M, key in ((Q, "Q"), (R, "R")):
+            if _surely_finite(M):
+                continue
             if M.size and not np.all(np.isfinite(np.linalg.eigvalsh(M))):
                 raise SpecError(f"its eigenvalues overflow (largest entry {np.max(np.abs(M)):.3g});"
                                 f" scale the noise model down (Q and R together)", key=key)
         W = G @ Q @ G.T
+        if _surely_finite(W):
+            return
         if not np.all(np.isfinite(W)) or (W.size and not np.isfinite(norm2(W))):
             size = np.float64(norm2(G)) ** 2 * norm2(Q)
             raise SpecError(f"G Q Gᵀ overflows (‖G‖₂² ‖Q‖₂ = {size:.3g}); "
@@ -161,14 +178,20 @@ def r_positive(C: np.ndarray, R: np.ndarray, W: np.ndarray) -> Condition:
     ``W = G Q Gᵀ`` (the Hamiltonian of the CARE, the symplectic pencil of the
     DARE), so ``‖C‖₂² max(1, ‖W‖₂) / λ_min(R)`` must be finite.  R = 1e-320·I
     has condition number 1 but fails the second test; R = I with Q = 1e200·I
-    passes (its design is exact).
+    passes (its design is exact).  The second test is made first with the
+    Frobenius norms (upper bounds of the spectral ones): when those give a
+    finite ratio, so do the spectral norms, and their SVDs are skipped.
     """
     p = R.shape[0]
     with np.errstate(all="ignore"):
         w = np.linalg.eigvalsh(R) if R.size else np.zeros(0)
         tol = p * EPS * norm2(R) if R.size else 0.0
-        data = np.float64(norm2(C)) ** 2 * max(1.0, norm2(W)) if R.size else 0.0
+        data = (np.float64(np.linalg.norm(C)) ** 2 * max(1.0, float(np.linalg.norm(W)))
+                if R.size else 0.0)
         ratio = data / w[0] if w.size and w[0] > 0 else np.inf
+        if w.size and w[0] > 0 and not np.isfinite(ratio):     # the bound overflows: exactly
+            data = np.float64(norm2(C)) ** 2 * max(1.0, norm2(W))
+            ratio = data / w[0]
     ok = bool(w.size == 0 or (w[0] > tol and np.isfinite(ratio)))
     detail = f"eigenvalues of R: {fmt_list(w, 4)}"
     if not ok and w[0] <= tol:
@@ -196,11 +219,15 @@ def _conditions(plant: LinearModel, discrete: bool, Q, R, G) -> tuple[Condition,
     det = detectable(plant.A, plant.C, discrete)
     bnd = no_uncontrollable_boundary_modes(plant.A, G @ _sqrt_psd(Q), discrete,
                                            names=("A", "G Q^½"))
+    # the explanations only for a failing condition (a holding one keeps none)
     return (
+        r_pos if r_pos.holds else
         with_hint(r_pos, explain.r_not_positive(r_pos.data["eigenvalues"], plant.outputs)),
-        with_hint(q_psd, explain.q_not_psd(q_psd.data["eigenvalues"])),
+        q_psd if q_psd.holds else with_hint(q_psd, explain.q_not_psd(q_psd.data["eigenvalues"])),
+        det if det.holds else
         with_hint(det, explain.unobservable(plant.A, det.data["unstable_modes"],
                                             plant.states, plant.outputs, discrete)),
+        bnd if bnd.holds else
         with_hint(bnd, explain.boundary_modes(plant.A, bnd.data["boundary_modes"],
                                               plant.states, discrete)),
     )

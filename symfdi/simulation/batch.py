@@ -30,7 +30,35 @@ import numpy as np
 
 from symfdi.simulation.engine import Engine, Exogenous
 
-__all__ = ["BatchSimulator", "NoiseModel", "scan_run", "jax_trace"]
+__all__ = ["BatchSimulator", "NoiseModel", "scan_run", "jax_trace", "compilation_cache"]
+
+#: Compilations shorter than this are not written to the persistent cache.
+CACHE_MIN_COMPILE_S = 0.1
+#: Size limit of the persistent compilation cache (JAX removes the least recently used
+#: entries beyond it; it can only when the ``filelock`` package is installed).
+CACHE_MAX_BYTES = 512 * 2**20
+
+
+def compilation_cache() -> None:
+    """Turn on JAX's persistent compilation cache in the user cache folder
+    (``jax/`` of :func:`symfdi._cache.cache_dir`), so that a second ``symfdi
+    simulate`` of the same scenario loads the compiled scan instead of compiling it
+    again (seconds); left as it is when the cache is off or the user set
+    ``jax_compilation_cache_dir`` (``JAX_COMPILATION_CACHE_DIR``) already."""
+    import jax
+
+    from symfdi._cache import cache_dir
+
+    folder = cache_dir("jax")
+    if folder is None or jax.config.jax_compilation_cache_dir is not None:
+        return
+    jax.config.update("jax_compilation_cache_dir", str(folder))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", CACHE_MIN_COMPILE_S)
+    try:                       # JAX bounds the cache's size only with filelock
+        import filelock  # noqa: F401
+    except ImportError:
+        return
+    jax.config.update("jax_compilation_cache_max_size", CACHE_MAX_BYTES)
 
 
 def _scan(f, init, xs, length=None):
@@ -70,6 +98,7 @@ def jax_trace(eng: Engine, x0, xhat0: dict, ex: Exogenous):
     import jax
     import jax.numpy as jnp
 
+    compilation_cache()
     with jax.enable_x64(True):
         X0, zd0, filt0 = eng.initial(x0, xhat0, ex)
         fn = getattr(eng, "_jax_trace_fn", None)
@@ -153,6 +182,7 @@ class BatchSimulator:
     def noise(self, seed: int, runs: Sequence[int]) -> list[tuple[np.ndarray, ...]]:
         """The (v, w, d_noise) arrays of the given realizations, as numpy."""
         import jax
+        compilation_cache()
         with jax.enable_x64(True):
             fn = jax.jit(lambda s, i: jax.vmap(self._noise_one)(self._keys(s, i)))
             v, w, d = (np.asarray(a) for a in fn(seed, np.asarray(runs, dtype=np.uint32)))
@@ -188,6 +218,7 @@ class BatchSimulator:
         import jax
         if fault_batched in self._compiled:
             return self._compiled[fault_batched]
+        compilation_cache()
         fa = 0 if fault_batched else None
 
         def one(key, f_in, f, f_y):

@@ -53,6 +53,11 @@ def signal_map(form: SimulationForm, signal: str) -> tuple[str, np.ndarray, tupl
     key = f"scenario.observer.{form.name}.signal"
     if signal == "output":
         return "r", np.eye(dp.p), tuple(f"r_{s}" for s in dp.outputs)
+    if signal == "residual":              # fdo-hinf: the trace's r is V (y − ŷ) already
+        if getattr(form, "V", None) is None:
+            raise SpecError(f"signal 'residual' needs a residual weight V (kind fdo-hinf); "
+                            f"{form.name!r} is of kind {form.kind!r} (use 'output')", key=key)
+        return "r", np.eye(dp.p), tuple(f"r{i + 1}" for i in range(dp.p))
     if form.injection is None:
         raise SpecError(f"signal {signal!r} needs a sliding-mode observer; {form.name!r} is "
                         f"of kind {form.kind!r} (use 'output')", key=key)
@@ -91,14 +96,27 @@ def sensor_map(form: SimulationForm, key: str | None = None) -> np.ndarray:
     return W_s
 
 
+#: Up to this many samples :func:`lowpass` runs its own loop (about 2 µs a sample)
+#: instead of importing scipy.signal (0.3–0.6 s, most of it scipy.stats).
+LOWPASS_LOOP_MAX = 20_000
+
+
 def lowpass(x: np.ndarray, a: float) -> np.ndarray:
     """First-order low-pass filter along axis 0: y_k = a y_{k−1} + (1 − a) x_k, y_{−1} = 0
-    (a = e^{−Ts/τ}; the same recursion the engine applies to the equivalent injection)."""
-    from scipy.signal import lfilter
-
+    (a = e^{−Ts/τ}; the same recursion the engine applies to the equivalent injection).
+    The loop rounds as scipy.signal.lfilter does (the same two products and one sum
+    per sample), which longer signals use."""
     if a <= 0:
         return np.asarray(x)
-    return lfilter([1.0 - a], [1.0, -a], np.asarray(x, dtype=float), axis=0)
+    x = np.asarray(x, dtype=float)
+    if x.shape[0] > LOWPASS_LOOP_MAX:
+        from scipy.signal import lfilter
+
+        return lfilter([1.0 - a], [1.0, -a], x, axis=0)
+    y, b, prev = np.empty_like(x), 1.0 - a, np.zeros(x.shape[1:])
+    for k in range(x.shape[0]):
+        prev = y[k] = b * x[k] + a * prev
+    return y
 
 
 def residual_signal(obs: Mapping[str, np.ndarray], form: SimulationForm, signal: str, *,

@@ -202,8 +202,10 @@ class SimulationResult:
             lines.append(self.isolation.describe())
         if self.monte_carlo is not None:
             mc = self.monte_carlo
-            lines.append(f"Monte-Carlo: {mc.runs} fault-free runs x {sc.samples} samples in "
-                         f"{mc.seconds:.3g} s")
+            when = (f"from the user cache (computed in {mc.seconds:.3g} s)"
+                    if getattr(mc, "cached", False) else f"in {mc.seconds:.3g} s")
+            lines.append(f"Monte-Carlo: {mc.runs} fault-free runs x {sc.samples} samples "
+                         f"{when}")
         return lines
 
     def _evaluated(self, nm: str) -> str:
@@ -313,8 +315,11 @@ class SimulationResult:
         from matplotlib.figure import Figure
 
         with matplotlib.rc_context({"text.usetex": False}):
-            fig = Figure(figsize=(8, 5.5), constrained_layout=True)
+            fig = Figure(figsize=(8, 5.5))
             FigureCanvasAgg(fig)
+            # fixed margins (room for two-line axis labels): a layout engine measures every
+            # text first and took 40 % of the time of each figure
+            fig.subplots_adjust(**_MARGINS)
             self._draw(nm, *fig.subplots(2, 1, sharex=True))
             if path is None:
                 return fig
@@ -346,7 +351,7 @@ class SimulationResult:
         ns, n_unit = _axis_scale(norm, ev.threshold)
         sig_name = {"output": "‖r‖", "injection": "‖ν_eq‖", "fault": "‖f̂‖",
                     "unexplained_injection": "‖(I − W⁺W) ν_eq‖",
-                    "sensor_fault": "‖f̂₀‖"}[ev.signal]
+                    "sensor_fault": "‖f̂₀‖", "residual": "‖V (y − ŷ)‖"}[ev.signal]
         tau = sc.setting(nm).filter
         extra = f", low-pass τ = {tau:g} s" if tau > 0 else ""
         ax2.plot(t, _scaled(norm, ns), lw=0.9, color="C0",
@@ -364,7 +369,7 @@ class SimulationResult:
                      [_scaled(norm[ev.detection_sample], ns)], "v", color="C3",
                      label=f"detected {ev.detection_time:.4g} s")
         ax2.set_xlabel(f"time t [s]{t_unit}")
-        if ev.signal in ("output", "sensor_fault"):
+        if ev.signal in ("output", "sensor_fault", "residual"):
             common = {units.get(o) for o in outs}
             unit = common.pop() if len(common) == 1 and None not in common else \
                 "units of the outputs"
@@ -377,6 +382,10 @@ class SimulationResult:
             unit = "units of the injection"
         ax2.set_ylabel(_plain(f"{sig_name}{n_unit}\n[{unit}]"))
         ax2.legend(loc="best", fontsize=8)
+
+
+#: Margins of the residual figure (fractions of its 8 x 5.5 in).
+_MARGINS = {"left": 0.11, "right": 0.98, "bottom": 0.09, "top": 0.95, "hspace": 0.12}
 
 
 def _plain(text: str) -> str:

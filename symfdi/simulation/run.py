@@ -10,6 +10,7 @@ threshold and applies the decision table.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
@@ -292,6 +293,7 @@ class MonteCarlo:
     thresholds: Mapping[str, float]
     false_alarm_rate: float
     seconds: float
+    cached: bool = False            # read from the user cache (``seconds``: when computed)
 
 
 def _signals(setup: Setup) -> list[tuple[str, str, np.ndarray, float]]:
@@ -307,9 +309,56 @@ def _signals(setup: Setup) -> list[tuple[str, str, np.ndarray, float]]:
     return out
 
 
+def _mc_content(setup: Setup, runs: int, rate: float, seed: int):
+    """Everything the fault-free Monte-Carlo runs are a function of (the inputs of
+    :meth:`Setup.batch` and of the engine it runs), as a key for :mod:`symfdi._cache`;
+    None when the plant cannot be described so (then nothing is cached)."""
+    sc, eng = setup.scenario, setup.engine
+    sym = sc.symbolic if sc.model == "nonlinear" else None
+    if sym is not None and not dataclasses.is_dataclass(sym):
+        return None
+    ff = setup.fault_free
+    return ("monte-carlo", runs, rate, seed, sc.model, sc.sample_time, sc.samples,
+            sc.evaluate_from, eng.substeps, sc.plant, sym,
+            None if sc.controller is None else np.asarray(sc.controller["K"]),
+            tuple(fm.design for fm in setup.forms),
+            tuple(sc.setting(fm.name).filter for fm in setup.forms), _signals(setup),
+            tuple(np.asarray(a) for a in (ff.u_ref, ff.d, ff.f_in, ff.f, ff.f_y)),
+            dataclasses.astuple(setup.noise_model), setup.x0, dict(setup.xhat0))
+
+
 def monte_carlo(setup: Setup, runs: int, *, rate: float, seed: int | None = None,
-                progress: bool | None = None) -> MonteCarlo:
-    """Thresholds for a per-run false-alarm ``rate`` from ``runs`` fault-free realizations."""
+                progress: bool | None = None, cache: bool = False) -> MonteCarlo:
+    """Thresholds for a per-run false-alarm ``rate`` from ``runs`` fault-free realizations.
+
+    ``cache``: keep the result in the user cache (:mod:`symfdi._cache`, folder
+    ``montecarlo/``), keyed by everything the runs depend on (:func:`_mc_content`:
+    grid, model, designs, filters, signals, fault-free signals, noise model, initial
+    values, runs, seed, rate; the library versions and symfdi's sources), so that a
+    second ``symfdi simulate`` of a scenario whose fault-free part is unchanged
+    (another fault, say) neither imports JAX nor runs the realizations again; a
+    run that diverges is refused as without the cache, and not stored.
+    """
+    sc = setup.scenario
+    seed = sc.noise_seed + 1 if seed is None else seed
+    compute = lambda: _monte_carlo(setup, runs, rate, seed, progress)   # noqa: E731
+    if not cache:
+        return compute()
+    from symfdi._cache import cached, canonical
+
+    try:
+        content = repr(canonical(_mc_content(setup, runs, rate, seed)))   # see canonical
+    except (TypeError, RecursionError):
+        content = None                     # not describable: computed every time
+    if content is None:
+        return compute()
+    fresh = []
+    mc = cached("montecarlo", content, lambda: fresh.append(1) or compute())
+    return mc if fresh else dataclasses.replace(mc, cached=True)
+
+
+def _monte_carlo(setup: Setup, runs: int, rate: float, seed: int, progress) -> MonteCarlo:
+    """:func:`monte_carlo` computed (JAX, :meth:`BatchSimulator.run`)."""
     import time
 
     from symfdi._progress import activity
@@ -322,8 +371,7 @@ def monte_carlo(setup: Setup, runs: int, *, rate: float, seed: int | None = None
     few = -(-runs // chunk) <= 2
     with activity(f"Monte-Carlo thresholds: {runs} fault-free runs",
                   progress if few else False):
-        norms = bs.run(runs, seed=sc.noise_seed + 1 if seed is None else seed,
-                       chunk=chunk, progress=progress)
+        norms = bs.run(runs, seed=seed, chunk=chunk, progress=progress)
     secs = time.perf_counter() - t0
     for nm, n in norms.items():     # a diverging realization must not set a threshold
         bad = ~np.isfinite(n)
@@ -338,7 +386,8 @@ def monte_carlo(setup: Setup, runs: int, *, rate: float, seed: int | None = None
     return MonteCarlo(runs, peaks, thr, rate, secs)
 
 
-def _thresholds(setup: Setup, fault_free: Trace | None, progress) -> tuple[dict, dict, Any]:
+def _thresholds(setup: Setup, fault_free: Trace | None, progress,
+                cache: bool = False) -> tuple[dict, dict, Any]:
     sc = setup.scenario
     spec = sc.threshold
     k0 = int(np.ceil(sc.evaluate_from / sc.sample_time - 1e-9))
@@ -365,7 +414,8 @@ def _thresholds(setup: Setup, fault_free: Trace | None, progress) -> tuple[dict,
             values[fm.name] = spec.margin * peak + floor
             sources[fm.name] = f"{spec.margin:g} x fault-free peak"
     elif need:
-        mc = monte_carlo(setup, spec.runs, rate=spec.false_alarm_rate, progress=progress)
+        mc = monte_carlo(setup, spec.runs, rate=spec.false_alarm_rate, progress=progress,
+                         cache=cache)
         for fm in need:
             values[fm.name] = mc.thresholds[fm.name]
             sources[fm.name] = (f"Monte-Carlo: per-run false-alarm rate "
@@ -375,7 +425,8 @@ def _thresholds(setup: Setup, fault_free: Trace | None, progress) -> tuple[dict,
 
 def simulate(scenario: Scenario, designs: Sequence[Design] | Mapping[str, Design] | None = None,
              *, setup: Setup | None = None, progress: bool | None = None,
-             max_memory: int | str | None = None, max_work: int | None = None):
+             max_memory: int | str | None = None, max_work: int | None = None,
+             cache: bool = False):
     """Run the scenario once with ``designs``; thresholds, detections and isolation.
 
     ``progress``: True shows progress on stderr, False hides it, None (default)
@@ -385,6 +436,8 @@ def simulate(scenario: Scenario, designs: Sequence[Design] | Mapping[str, Design
     engine already built (and compiled) for these designs.  ``max_memory``
     (bytes, or a size such as ``"2G"``; default half the available memory) and
     ``max_work`` (internal steps) bound the simulation, checked before it runs.
+    ``cache``: Monte-Carlo thresholds kept in the user cache (:func:`monte_carlo`;
+    ``symfdi simulate`` sets it).
 
     Returns
     -------
@@ -427,7 +480,7 @@ def simulate(scenario: Scenario, designs: Sequence[Design] | Mapping[str, Design
         check_finite(fault_free, setup, "the fault-free run")
     elif needs_ff:
         fault_free = trace
-    thresholds, sources, mc = _thresholds(setup, fault_free, progress)
+    thresholds, sources, mc = _thresholds(setup, fault_free, progress, cache)
     onset = scenario.onset_sample()
     start = int(np.ceil(scenario.evaluate_from / scenario.sample_time - 1e-9))
     evals, norms, signals = {}, {}, {}
