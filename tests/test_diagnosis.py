@@ -239,3 +239,35 @@ def test_analyze_refuses_an_output_that_is_a_file_and_writes_nothing(tmp_path, c
     target.write_text("x")
     code, _, err = run(["analyze", TANK, "--out", target], capsys)
     assert code == 2 and "--out" in err and target.read_text() == "x"
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_strong_detectability_agrees_with_G_at_zero_and_slycot_zeros(seed):
+    """A fault with a planted transmission zero at s = 0 (D_f = C A⁻¹ e, so G_f(0) = 0)
+    is detectable but not strongly; a random one is both.  Checked against G(0)
+    evaluated directly (A is nonsingular here) and slycot's invariant zeros (ab08nd)."""
+    rng = np.random.default_rng(100 + seed)
+    n, p = 4, 2
+    A = rng.standard_normal((n, n)) - 3.0 * np.eye(n)
+    assert np.min(np.abs(np.linalg.eigvals(A))) > 0.1          # margin: G(0) is finite
+    C = rng.standard_normal((p, n))
+    e_z, e_x = rng.standard_normal(n), rng.standard_normal(n)
+    d_z = C @ np.linalg.solve(A, e_z)
+    m = symfdi.plant_from_matrices(A, C=C, E_f=np.column_stack([e_z, e_x]),
+                                   D_f=np.column_stack([d_z, np.zeros(p)]),
+                                   faults=["f_z", "f_x"])
+    case = analyze_case(m, decouple=True)
+    G0 = -C @ np.linalg.solve(A, np.column_stack([e_z, e_x])) + m.D_f
+    for j, f in enumerate(("f_z", "f_x")):
+        assert case.detectable[f].holds
+        _margin(case.strong[f])
+        assert case.strong[f].holds == (np.linalg.norm(G0[:, j]) > 1e-8 * np.linalg.norm(e_z))
+    assert not case.strong["f_z"].holds and case.strong["f_x"].holds
+    slycot = pytest.importorskip("slycot")
+    from scipy.linalg import eigvals
+    for i in range(p):          # each output's transfer from f_z has the planted zero at 0
+        out = slycot.ab08nd(n, 1, 1, A.copy(), e_z[:, None].copy(), C[i:i + 1].copy(),
+                            d_z[i:i + 1, None].copy())
+        nu, Af, Bf = out[0], out[8], out[9]
+        zeros = eigvals(Af[:nu, :nu], Bf[:nu, :nu])
+        assert nu == n and np.min(np.abs(zeros)) < 1e-8, zeros

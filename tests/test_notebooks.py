@@ -16,7 +16,8 @@ from pathlib import Path
 import pytest
 
 NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
-NAMES = ["dc_motor_observers.ipynb", "dc_motor_robust_smo.ipynb", "wheelchair_smo.ipynb"]
+NAMES = ["dc_motor_observers.ipynb", "dc_motor_robust_smo.ipynb", "wheelchair_smo.ipynb",
+         "fault_isolation.ipynb"]
 
 
 @pytest.mark.slow

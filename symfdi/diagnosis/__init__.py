@@ -9,6 +9,7 @@ spec's observers (:mod:`symfdi.pipeline`) and proposes new ones
 * :mod:`symfdi.diagnosis.structure` — detectability, isolability, groups, sensors;
 * :mod:`symfdi.diagnosis.signatures` — the structure matrix of designed observers;
 * :mod:`symfdi.diagnosis.bank` — the proposed observer bank and its spec fragment;
+* :mod:`symfdi.diagnosis.check` — the bank simulated under each fault;
 * :mod:`symfdi.diagnosis.analysis` — the :class:`Analysis`, its JSON and report.
 """
 
@@ -37,7 +38,8 @@ def analyze_spec(spec, *, bank: bool = True):
         key = str(getattr(e, "key", "") or "")
         name = key.split(".")[1] if key.startswith("observers.") else key
         failed[name or "?"] = str(e)
-    return analyze_models(spec.plant, spec.sampled, designs, _signals(spec), failed, bank=bank)
+    return analyze_models(spec.plant, spec.sampled, designs, _signals(spec), failed, bank=bank,
+                          scenario=spec.scenario)
 
 
 def write_analysis(analysis, out_dir, *, file: str | None = None) -> list[Path]:

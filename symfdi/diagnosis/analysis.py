@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from symfdi.diagnosis.bank import fragment, propose_bank
+from symfdi.diagnosis.check import check_bank
 from symfdi.diagnosis.signatures import SIGNALS, design_signature
 from symfdi.diagnosis.structure import CaseResult, analyze_case
 from symfdi.errors import SpecError
@@ -101,7 +102,7 @@ def _model_doc(m: ModelAnalysis) -> dict:
             "cases": {k: _case_doc(c, m.banks.get(k)) for k, c in m.cases.items()}}
 
 
-def _analyze_model(model, bank: bool) -> ModelAnalysis:
+def _analyze_model(model, bank: bool, scenario=None, check: bool = True) -> ModelAnalysis:
     cases = {"decoupled": analyze_case(model, True)}
     if model.unknown_inputs:
         cases["not_decoupled"] = analyze_case(model, False)
@@ -110,6 +111,8 @@ def _analyze_model(model, bank: bool) -> ModelAnalysis:
         for k, c in cases.items():
             m = model if k == "decoupled" else _without_d(model)
             b = propose_bank(m, c)
+            if check:
+                b["check"] = check_bank(m, b, scenario)
             b["fragment"] = fragment(m, b)
             banks[k] = b
     return ModelAnalysis(model, cases, banks)
@@ -140,13 +143,15 @@ def _observer_doc(design, signal: str, faults) -> dict:
 
 
 def analyze_models(plant, sampled, designs=(), signals=None, failed=None, *,
-                   bank: bool = True) -> Analysis:
+                   bank: bool = True, scenario=None, check: bool = True) -> Analysis:
     """The :class:`Analysis` of a linear model, its sampled model (analysed when a
     design is discrete) and ``designs`` (evaluated on ``signals[name]``, default
-    ``"output"``)."""
-    models = {plant.time: _analyze_model(plant, bank)}
+    ``"output"``); with ``check`` each proposed bank is simulated under the faults
+    of ``scenario`` (the keys of a ``[scenario]`` table; None: unit steps),
+    :mod:`symfdi.diagnosis.check`."""
+    models = {plant.time: _analyze_model(plant, bank, scenario, check)}
     if sampled is not None and any(d.time == "discrete" for d in designs):
-        models["discrete"] = _analyze_model(sampled, bank)
+        models["discrete"] = _analyze_model(sampled, bank, scenario, check)
     signals = signals or {}
     observers = {d.name: _observer_doc(d, signals.get(d.name, "output"), plant.faults)
                  for d in designs}
@@ -192,6 +197,33 @@ def _case_text(name: str, c: CaseResult, bank: dict | None) -> list[str]:
                 f"{r['kind']}, decouples {', '.join(r['decouples']) or 'nothing'}, outputs "
                 f"{', '.join(r['outputs'])}")
             out.append(f"      {n}: {state}")
+        out += _check_text(bank.get("check"))
+    return out
+
+
+def _check_text(chk: dict | None) -> list[str]:
+    """The lines of the bank's simulation check (:mod:`symfdi.diagnosis.check`)."""
+    if not chk:
+        return []
+    if not chk.get("done"):
+        return [f"    simulated: not done: {chk.get('note', '')}"]
+    seeds = (f"noise seeds {chk['seed'] + 1}–{chk['seed'] + chk['runs_fault_free']}"
+             if chk["noise"] else "no noise")
+    out = [f"    simulated ({chk['duration']:g} s at {chk['sample_time']:g} s; thresholds "
+           f"{chk['margin']:g} × the peak of {chk['runs_fault_free']} fault-free runs, {seeds};"
+           f"{' residual filter %.3g s;' % chk['filter'] if chk.get('filter') else ''}"
+           f" window {chk['window']:.3g} s):"]
+    for f, r in chk["faults"].items():
+        what = (f"isolated as {r['matched']}" if r["isolated"] else
+                f"matched {r['matched']}, expected {r['expected']}" if r["matched"] else
+                "not isolated" if r["expected"] else "not detectable, as found above"
+                if not r["fired"] else "no hypothesis of the bank")
+        fa = f"; false alarms: {', '.join(r['false_alarms'])}" if r["false_alarms"] else ""
+        out.append(f"      {f} ({r['source']}, {r['size']:.3g} at {r['start']:g} s): fired "
+                   f"{', '.join(r['fired']) or 'none'}: {what}{fa}")
+        if r.get("why") and r["expected"]:
+            out.append(f"        why: {r['why']}")
+    out.append(f"      every isolable group isolated: {_yn(chk['all_isolated'])}")
     return out
 
 

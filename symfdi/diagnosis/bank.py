@@ -11,13 +11,16 @@ dedicated and the generalized observer scheme; [Frank1990]):
   insensitive to g and the unknown inputs, sensitive to every other
   hypothesis — possible iff each other hypothesis is isolable from g.
 
-Each observer is a UIO ([ChenPatton1999] ch. 3) of a modified plant: the
-channels it must not see are added to E_d when they enter the state
-(actuator / process faults), and the outputs they enter are left out when
-they are sensor faults (an observer driven by an output subset); with nothing
-left to decouple it is a Luenberger observer.  It is designed with
-:func:`symfdi.design` on :func:`symfdi.plant_from_matrices`, so its existence
-conditions are the kind's own; where one fails, the proposal names it.
+Each observer is a UIO ([ChenPatton1999] ch. 3) of the plant with the
+options of :mod:`symfdi.observers._subsets`: the channels it must not see
+are added to E_d when they enter the state (actuator / process faults,
+``decouple``), and the outputs they enter are left out when they are sensor
+faults (an observer driven by an output subset, ``outputs``); with nothing
+to decouple it is a Luenberger observer.  It is designed with
+:func:`symfdi.design` on the plant itself, so its existence conditions are
+the kind's own (where one fails, the proposal names it) and the spec
+fragment of :func:`fragment` is the same observer as ``[observers.NAME]``
+tables.
 """
 
 from __future__ import annotations
@@ -72,9 +75,19 @@ def _split(model, nuisance):
     return act, keep, None
 
 
+#: The bank's observer poles: SPEEDUP × the plant's.  A residual generator, not a state
+#: estimator: with poles k × the plant's, a constant sensor bias reaches the residual of
+#: a one-output Luenberger observer with the DC gain det(A)/det(A − L C) = 1/k^n (0.01
+#: for the kinds' default k = 10, n = 2), below the measurement noise, which reaches
+#: r = y − ŷ with gain 1 at every k.
+SPEEDUP = 3.0
+
+
 def _poles(plant) -> list[float]:
-    """Explicit real poles, 10 × faster than the plant's fastest pole, one per mode the
-    observer can place (the invariant zeros of (A, E_d, C) are fixed modes of a UIO)."""
+    """Explicit real poles, SPEEDUP × faster than the plant's fastest pole but at most
+    1/(5 Ts) for a plant with a sample time (so that the sampled observer stays
+    close to the continuous one), one per mode the observer can place (the
+    invariant zeros of (A, E_d, C) are fixed modes of a UIO)."""
     from symfdi.analysis.zeros import invariant_zeros
 
     fixed = invariant_zeros(plant.A, plant.E_d, plant.C).size if plant.E_d.shape[1] else 0
@@ -83,42 +96,42 @@ def _poles(plant) -> list[float]:
                                   else plant.A))
     if plant.is_discrete and plant.continuous is None:
         ev = np.abs(np.log(np.maximum(ev, 1e-12))) / plant.sample_time
-    rate = 10.0 * max(float(ev.max()) if ev.size else 0.0, 1.0)
+    rate = SPEEDUP * max(float(ev.max()) if ev.size else 0.0, 1.0)
+    if plant.sample_time:
+        rate = min(rate, 0.2 / plant.sample_time)
     s = -rate * np.linspace(1.0, 2.0, k) if k > 1 else np.array([-rate] * k)
     return (np.exp(s * plant.sample_time) if plant.is_discrete else s).tolist()
 
 
 def _design(model, name, nuisance):
-    """Design the hypothesis observer; (design or None, record)."""
+    """Design the hypothesis observer on ``model`` with the options ``decouple`` and
+    ``outputs`` (:mod:`symfdi.observers._subsets`); (design or None, record)."""
     import symfdi
+    from symfdi.observers._subsets import part
 
     act, keep, refusal = _split(model, nuisance)
     rec = {"decouples": list(model.unknown_inputs) + act,
-           "outputs": [model.outputs[i] for i in keep], "kind": None}
+           "outputs": [model.outputs[i] for i in keep], "kind": None, "options": {}}
     if refusal:
         rec["fails"] = refusal
         return None, rec
-    j_act = [model.faults.index(f) for f in act]
-    rest = [f for f in model.faults if f not in act]
-    j_rest = [model.faults.index(f) for f in rest]
-    E_d = np.hstack([model.E_d, model.E_f[:, j_act]])
-    kind = "uio" if E_d.shape[1] else "luenberger"
+    kind = "uio" if model.E_d.shape[1] or act else "luenberger"
+    opts = {"decouple": act} if act else {}
+    opts["speedup"] = SPEEDUP
+    if len(keep) < model.p:
+        opts["outputs"] = rec["outputs"]
     rec["kind"] = kind
-    plant = symfdi.plant_from_matrices(
-        model.A, model.B, model.C[keep], model.D[keep], E_d if E_d.shape[1] else None,
-        model.E_f[:, j_rest] if rest else None,
-        model.D_f[np.ix_(keep, j_rest)] if rest else None, states=model.states,
-        inputs=model.inputs, unknown_inputs=rec["decouples"], faults=rest,
-        outputs=rec["outputs"], name=f"{model.name}_{name}", time=model.time,
-        sample_time=model.sample_time)
     try:
         try:
-            d = symfdi.design(plant, kind, name)
+            d = symfdi.design(model, kind, name, **opts)
         except SpecError:   # e.g. a plant pole at 0: the default speedup gives no poles
-            d = symfdi.design(plant, kind, name, poles=_poles(plant))
+            del opts["speedup"]
+            opts["poles"] = _poles(part(model, keep, [model.faults.index(f) for f in act]))
+            d = symfdi.design(model, kind, name, **opts)
     except (ConditionError, SpecError) as exc:
         rec["fails"] = str(exc)
         return None, rec
+    rec["options"] = opts
     rec["conditions"] = [{"name": c.name, "holds": c.holds, "detail": c.detail}
                          for c in d.conditions]
     return d, rec
@@ -128,7 +141,8 @@ def propose_bank(model, case) -> dict:
     """The proposed bank for ``model`` given its decoupled case (a CaseResult)."""
     hyps = _hypotheses(case)
     scheme, tests = _scheme(model, hyps, case.decoupled)
-    out = {"scheme": scheme, "observers": {}, "signatures": {}, "designs": {}}
+    out = {"scheme": scheme, "observers": {}, "signatures": {}, "designs": {},
+           "hypotheses": {"_".join(h): list(h) for h in hyps}}
     E_w = model.E_f
     for h in hyps:
         name = "bank_" + "_".join(h)
@@ -142,8 +156,7 @@ def propose_bank(model, case) -> dict:
         d, more = _design(model, name, nuisance)
         rec.update(more)
         if d is not None:
-            keep = [model.outputs.index(o) for o in more["outputs"]]
-            sig = design_signature(d, "output", E_w=E_w, D_w=model.D_f[keep],
+            sig = design_signature(d, "output", E_w=E_w, D_w=model.D_f,
                                    names=tuple(model.faults))
             rec["seen"] = {f: s for f, s in zip(sig.channels, sig.seen)}
             out["designs"][name] = d
@@ -160,39 +173,45 @@ def propose_bank(model, case) -> dict:
     return out
 
 
-def fragment(model, bank: dict) -> str:
-    """The proposed observers and the ``[scenario.isolation.signatures]`` table as TOML.
+def _toml(v) -> str:
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml(x) for x in v) + "]"
+    return f'"{v}"' if isinstance(v, str) else f"{float(v):.8g}"
 
-    An observer that must decouple more than the plant's unknown inputs, or use
-    fewer outputs, cannot be written as an ``[observers.NAME]`` table of the
-    same plant (the spec has no key for it): it is written commented out,
-    with what it decouples.
-    """
+
+def fragment(model, bank: dict) -> str:
+    """The proposed observers as ``[observers.NAME]`` tables and the
+    ``[scenario.isolation.signatures]`` table they imply, as TOML to paste into
+    the spec (the options ``decouple`` and ``outputs`` of docs/design-file.md).
+    A bank that does not decouple the unknown inputs is written for a plant
+    without them (a ``uio`` of the spec's plant decouples them as well)."""
     lines = [f"# symfdi analyze: proposed bank for {model.name} ({bank['scheme']} "
              "observer scheme)"]
-    plain = True
     for name, rec in bank["observers"].items():
         if "fails" in rec:
             lines.append(f"# {name}: not possible: {rec['fails']}")
             continue
-        same = (rec["decouples"] == list(model.unknown_inputs)
-                and rec["outputs"] == list(model.outputs))
-        pre = "" if same else "# "
-        plain &= same
-        lines.append("")
-        if not same:
-            lines.append(f"# {name} decouples {', '.join(rec['decouples']) or 'nothing'} and "
-                         f"uses the outputs {', '.join(rec['outputs'])}: not expressible on "
-                         "this [plant] (design it with symfdi.analyze(...).bank)")
-        lines += [f"{pre}[observers.{name}]", f'{pre}kind = "{rec["kind"]}"']
+        lines += ["", f"[observers.{name}]", f'kind = "{rec["kind"]}"']
         if model.is_discrete:
-            lines.append(f'{pre}time = "discrete"')
-    if any(bank["signatures"].values()):
-        pre = "" if plain else "# "
-        lines += ["", f"{pre}[scenario.isolation.signatures]"]
-        for f, row in bank["signatures"].items():
-            if not row:
-                continue
-            cells = ", ".join(f"{n} = {b}" for n, b in row.items())
-            lines.append(f"{pre}{f} = {{ {cells} }}")
+            lines.append('time = "discrete"')
+        lines += [f"{k} = {_toml(v)}" for k, v in rec["options"].items()]
+    tau = (bank.get("check") or {}).get("filter")
+    if tau:
+        for name, rec in bank["observers"].items():
+            if "fails" not in rec:
+                lines += ["", f"[scenario.observer.{name}]",
+                          f"filter = {tau:.6g}                 # [s] (the scenario's residual "
+                          "filter)"]
+    rows = {h: bank["signatures"].get(fs[0]) for h, fs in bank["hypotheses"].items()}
+    if any(rows.values()):
+        lines += ["", "[scenario.isolation]"]
+        win = (bank.get("check") or {}).get("window")
+        if win is not None:
+            lines.append(f"window = {win:.6g}                 # [s] (5 × the slowest observer "
+                         "time constant)")
+        lines += ["", "[scenario.isolation.signatures]  # one row per fault hypothesis"]
+        for h, row in rows.items():
+            if row:
+                cells = ", ".join(f"{n} = {b}" for n, b in row.items())
+                lines.append(f"{h} = {{ {cells} }}")
     return "\n".join(lines) + "\n"

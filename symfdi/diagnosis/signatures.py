@@ -90,7 +90,8 @@ def _maps(form: ObserverForm, A, C, E_w, D_w):
         raise SpecError(f"the {form.kind} form is not an observer of the plant "
                         f"(‖A_z N + B_y C − N A‖ = {np.linalg.norm(res):.3g}); no signature")
     B_w = form.B_y @ D_w - N @ E_w
-    return N, B_w, -C @ form.C_x, (np.eye(C.shape[0]) - C @ form.D_xy) @ D_w
+    Pi = form.residual_map        # S_yᵀ S_y: an observer on an output subset
+    return N, B_w, -Pi @ C @ form.C_x, Pi @ (np.eye(C.shape[0]) - C @ form.D_xy) @ D_w
 
 
 def _gains(points, solve, cols):
