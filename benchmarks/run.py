@@ -48,11 +48,12 @@ TOTAL_BUDGET_S = 12.5 * 60
 #: The acceptance limit of the whole run, and what the sections after §4 need of it.
 RUN_LIMIT_S = 15 * 60
 AFTER_LMI_S = 60
-#: One BLAS thread per call for the whole run (symfdi._numerics.single_blas_thread);
-#: False keeps the libraries' default.
+#: One BLAS thread per call for the whole run (``_common.blas_threads(1)``, as
+#: symfdi._numerics.single_blas_thread sets it); False keeps the libraries' default.
 ONE_BLAS_THREAD = True
-ORDER = ("placement", "riccati", "cli", "lmi", "montecarlo", "scaling")
-NUMBER = {"placement": 1, "cli": 2, "riccati": 3, "lmi": 4, "montecarlo": 5, "scaling": 6}
+ORDER = ("placement", "riccati", "cli", "lmi", "montecarlo", "scaling", "sweep")
+NUMBER = {"placement": 1, "cli": 2, "riccati": 3, "lmi": 4, "montecarlo": 5, "scaling": 6,
+          "sweep": 7}
 
 
 def _section(name: str, start: float, lmi_rows):
@@ -73,6 +74,9 @@ def _section(name: str, start: float, lmi_rows):
     if name == "montecarlo":
         from benchmarks import bench_montecarlo as m
         return m.run(deadline=max(deadline - 60, start + RUN_LIMIT_S - AFTER_LMI_S + 10))
+    if name == "sweep":
+        from benchmarks import bench_sweep as m
+        return m.run(deadline=start + RUN_LIMIT_S)
     if name == "scaling":
         from benchmarks import bench_scaling as m
         return m.run(lmi_rows=lmi_rows,
@@ -111,6 +115,12 @@ def _summary(sections: dict[str, Section], total: float | None = None) -> str:
             tgt = 1.5 if d["n"] == 10 else 0.5
             rows.append(["2 CLI", f"symfdi / scipy script at n = {d['n']}: {d['ratio']:.2f} "
                          f"(target ≤ {tgt})", _mark(d["ratio"] <= tgt and d["rc"] == 0)])
+    eq = cli.data.get("equations", {}) if cli else {}
+    if "ratio" in eq:
+        rows.append(["2 CLI", f"`symfdi design` from equations (Luenberger + discrete Kalman) "
+                     f"/ Octave script: {eq['ratio']:.2f} (target ≤ 2.5; Python + numpy + "
+                     f"scipy.linalg + CasADi imports alone: {eq['floor_ratio']:.2f})",
+                     _mark(eq["ratio"] <= 2.5 and eq["symfdi"]["rc"] == 0)])
     ric = sections.get("riccati")
     if ric and ric.data.get("rows"):
         worst = max(r["scipy"]["residual"] for r in ric.data["rows"])
@@ -150,6 +160,11 @@ def _summary(sections: dict[str, Section], total: float | None = None) -> str:
         x = r["jax"] / r["numpy"]
         rows.append(["5 Monte-Carlo", f"JAX / numpy loop at 1000 × 1000: {x:.0f}× "
                      "(target ≥ 20×)", _mark(x >= 20)])
+        sim = mc.data.get("simulate_cli") or []
+        if len(sim) > 1:
+            rows.append(["5 Monte-Carlo", f"`symfdi simulate design/dc_motor.toml`: second run "
+                         f"{sim[1]['time']:.2f} s, first {sim[0]['time']:.2f} s (target ≤ 5 s)",
+                         _mark(sim[1]["time"] <= 5.0 and all(d["rc"] == 0 for d in sim))])
     sc = sections.get("scaling")
     if sc and sc.data.get("times"):
         slopes = {k: x for k, x in sc.data.get("slopes", {}).items() if x == x}   # not NaN
@@ -157,6 +172,15 @@ def _summary(sections: dict[str, Section], total: float | None = None) -> str:
             k for k in sc.data.get("slopes", {}) if k not in slopes]
         rows.append(["6 scaling", f"{len(slopes)} kinds with a log–log slope, plotted "
                      f"(missing: {', '.join(missing) or 'none'})", _mark(not missing)])
+        thr = {k: d for k, d in sc.data.get("threads", {}).items() if "ratio" in d}
+        if thr:
+            k, d = max(thr.items(), key=lambda kd: kd[1]["ratio"])
+            left = [k2 for k2, d2 in sc.data["threads"].items() if "ratio" not in d2]
+            rows.append(["6 scaling", f"design() at n = 100 (LMI kinds: § 6), default BLAS "
+                         f"threads / one: worst "
+                         f"{d['ratio']:.2f} ({k}; target ≤ 1.10; {len(thr)} kinds"
+                         + (f", not run: {', '.join(left)}" if left else "") + ")",
+                         _mark(d["ratio"] <= 1.10 and not left)])
     if total is not None:
         rows.append(["run", f"whole run {total:.0f} s on {os.cpu_count()} cores "
                      "(target < 900 s)", _mark(total < 900)])
@@ -174,8 +198,9 @@ def main(argv=None) -> int:
     start = time.perf_counter()
     info = machine()
     sections: dict[str, Section] = {}
-    from symfdi._numerics import single_blas_thread
-    with single_blas_thread() if ONE_BLAS_THREAD else contextlib.nullcontext():
+    # threadpoolctl's limit, not single_blas_thread: a section may lift it (§6 compares
+    # the default threads), and symfdi's own single_blas_thread inside still pins
+    with _common.blas_threads(1) if ONE_BLAS_THREAD else contextlib.nullcontext():
         _run_sections(names, start, sections)
     total = time.perf_counter() - start
     write(sections, info, total, names)

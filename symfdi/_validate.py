@@ -249,3 +249,19 @@ def complex_list(value: Any, key: str | None, what: str = "values") -> np.ndarra
         else:
             out.append(complex(number(v, key, f"entry {i} "), 0.0))
     return np.array(out, dtype=complex)
+
+
+def linear_grid(tbl: Mapping[str, Any], maximum: int) -> np.ndarray:
+    """The grid of a ``range = [low, high]`` with ``points`` (≥ 2, ≤ ``maximum``) values
+    of a spec table (the ``[sweep]`` and ``[schedule]`` tables), evenly spaced."""
+    r = tbl["range"]
+    if not isinstance(r, list) or len(r) != 2:
+        raise SpecError(f"must be [low, high], got {r!r:.60}", key="range")
+    lo, hi = number(r[0], "range[0]"), number(r[1], "range[1]")
+    if not lo < hi:
+        raise SpecError(f"must be [low, high] with low < high, got [{lo:g}, {hi:g}]",
+                        key="range")
+    if "points" not in tbl:
+        raise SpecError("is required with range: the number of grid values (>= 2)",
+                        key="points")
+    return np.linspace(lo, hi, integer(tbl["points"], "points", minimum=2, maximum=maximum))

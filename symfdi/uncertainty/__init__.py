@@ -12,9 +12,18 @@ from __future__ import annotations
 from symfdi.uncertainty.sweep import SweepResult, run_sweep
 from symfdi.uncertainty.table import SweepPlan, parse_sweep
 
-__all__ = ["SweepResult", "SweepPlan", "parse_sweep", "run_sweep", "sweep_spec"]
+__all__ = ["SweepResult", "SweepPlan", "parse_sweep", "run_sweep", "sweep_spec",
+           "sensitivities"]
 
 
-def sweep_spec(spec, table=None) -> SweepResult:
-    """Run the sweep of ``spec`` (a Spec; ``table`` replaces its ``[sweep]``)."""
-    return run_sweep(spec, table)
+def sweep_spec(spec, table=None, scheduler=None) -> SweepResult:
+    """Run the sweep of ``spec`` (a Spec; ``table`` replaces its ``[sweep]``), on the
+    Dask cluster at ``scheduler`` if given."""
+    return run_sweep(spec, table, scheduler)
+
+
+def sensitivities(spec, designs=None):
+    """The nominal point's sensitivities (:mod:`symfdi.uncertainty.sensitivity`)."""
+    from symfdi.uncertainty.sensitivity import sensitivities as run
+
+    return run(spec, designs)

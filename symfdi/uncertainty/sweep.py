@@ -10,13 +10,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
-import numpy as np
-
 from symfdi.errors import SpecError, SymfdiError
 from symfdi.uncertainty import point as pt
 from symfdi.uncertainty.table import SweepPlan, parse_sweep
 
-__all__ = ["SweepResult", "run_sweep"]
+__all__ = ["SweepResult", "run_sweep", "signals_of", "context", "evaluate_chunk", "CHUNK"]
 
 
 @dataclass(frozen=True)
@@ -56,8 +54,33 @@ class SweepResult:
         return write_files(self.files(), out_dir, file=self.file)
 
 
-def run_sweep(spec, table: Mapping[str, Any] | None = None) -> SweepResult:
-    """Run ``table`` (default: the spec's ``[sweep]``) on ``spec``'s designs."""
+#: Points per chunk, whatever the number of workers (in-process or on Dask), so that a
+#: sweep gives the same records wherever it runs.
+CHUNK = 64
+
+
+def run_sweep(spec, table: Mapping[str, Any] | None = None,
+              scheduler: str | None = None) -> SweepResult:
+    """Run ``table`` (default: the spec's ``[sweep]``) on ``spec``'s designs, in chunks
+    of :data:`CHUNK` points: in this process, or with ``scheduler`` (an address) on an
+    existing Dask distributed cluster (:mod:`symfdi.uncertainty.distributed`)."""
+    ctx = context(spec, table)
+    nominal = ctx.evaluate(spec.symbolic, {}, {}, nominal=True)
+    chunks = [range(i, min(i + CHUNK, len(ctx.plan.values)))
+              for i in range(0, len(ctx.plan.values), CHUNK)]
+    if scheduler is None:
+        parts = [evaluate_chunk(ctx, c) for c in chunks]
+    else:
+        from symfdi.uncertainty.distributed import map_chunks
+
+        parts = map_chunks(scheduler, spec, table, chunks)
+    return SweepResult(plant=spec.plant.name, file=spec.file, plan=ctx.plan,
+                       observers=tuple(d.name for d in ctx.designs), nominal=nominal,
+                       points=tuple(r for part in parts for r in part))
+
+
+def context(spec, table: Mapping[str, Any] | None = None) -> "_Context":
+    """The checked plan and the nominal designs every point shares."""
     from symfdi.pipeline import design_all
 
     raw = spec.sweep if table is None else table
@@ -66,14 +89,32 @@ def run_sweep(spec, table: Mapping[str, Any] | None = None) -> SweepResult:
                         file=spec.file)
     plan = parse_sweep(raw, spec.symbolic, has_scenario=spec.scenario is not None,
                        file=spec.file)
-    designs = design_all(spec)
-    ctx = _Context(spec, plan, designs)
-    nominal = ctx.evaluate(spec.symbolic, {}, {}, nominal=True)
-    points = tuple(ctx.evaluate(*_perturbed(spec, plan, i), index=i)
-                   for i in range(len(plan.values)))
-    return SweepResult(plant=spec.plant.name, file=spec.file, plan=plan,
-                       observers=tuple(d.name for d in designs), nominal=nominal,
-                       points=points)
+    return _Context(spec, plan, design_all(spec))
+
+
+def evaluate_chunk(ctx: "_Context", indices, batched: bool = True) -> list[dict[str, Any]]:
+    """The records of the points ``indices`` (one chunk): linearizations, steady states,
+    error poles, biases and scenario runs computed for the whole chunk at once
+    (:mod:`symfdi.uncertainty.batched`), or with ``batched`` false point by point (the
+    reference the batched chunk is checked against)."""
+    points = [(i, *_perturbed(ctx.spec, ctx.plan, i)) for i in indices]
+    runs: list[Any] = [None] * len(points)
+    parts: list[Any] = [None] * len(points)
+    if batched:
+        from symfdi.uncertainty.batched import chunk_parts, detection_runs
+
+        parts = chunk_parts(ctx, [p[1] for p in points])
+        if ctx.plan.detection:
+            runs = detection_runs(ctx, [p[1] for p in points], ctx.fixed)
+    return [ctx.evaluate(plant, params, op, index=i, run=run, parts=part)
+            for (i, plant, params, op), run, part in zip(points, runs, parts)]
+
+
+def signals_of(spec, designs) -> dict[str, str]:
+    """Each design's evaluated signal: the scenario's ``signal``, ``"output"`` without."""
+    sc = dict(spec.scenario or {})
+    return {d.name: dict((sc.get("observer") or {}).get(d.name) or {}).get("signal", "output")
+            for d in designs}
 
 
 def _perturbed(spec, plan: SweepPlan, i: int):
@@ -89,51 +130,53 @@ class _Context:
 
     def __init__(self, spec, plan: SweepPlan, designs):
         self.spec, self.plan, self.designs = spec, plan, designs
-        self.x_op = dict(spec.plant.operating_point)
-        sc = dict(spec.scenario or {})
-        self.signals = {d.name: dict((sc.get("observer") or {}).get(d.name) or {}).get(
-            "signal", "output") for d in designs}
-        self.K = None
+        # the nominal equilibrium (given and solved states) the controller regulates to
+        self.x_op = dict(designs[0].plant.operating_point if designs else
+                         spec.plant.operating_point)
+        self.signals = signals_of(spec, designs)
+        self.K = pt.controller_gain(spec)
         self.nominal_run = None
-        if spec.scenario is not None:
-            from symfdi.simulation.scenario import parse_scenario
-
-            parsed = parse_scenario(spec.scenario, spec, file=spec.file)
-            if parsed.controller is not None:
-                self.K = np.asarray(parsed.controller["K"], dtype=float)
         if plan.detection:
             self.nominal_run = self._simulate(spec.symbolic, designs, dict(spec.scenario))
             self.fixed = self._fixed_scenario(self.nominal_run)
 
     # -- one point ------------------------------------------------------------------
     def evaluate(self, plant, params, op, *, index: int | None = None,
-                 nominal: bool = False) -> dict[str, Any]:
+                 nominal: bool = False, run=None, parts=None) -> dict[str, Any]:
+        """The record of one point; ``run`` its scenario run when simulated already,
+        ``parts`` its batched quantities (:class:`symfdi.uncertainty.batched.PointParts`)."""
         rec: dict[str, Any] = {"index": index, "parameters": params, "operating_point": op}
         try:
-            lin = plant.linearize()
+            lin = plant.linearize() if parts is None else parts.linear()
         except SymfdiError as exc:
             rec["plant"] = {"poles": None, "equilibrium": None,
                             "note": "no linearization: " + pt.failure_note(exc)}
             rec["observers"] = {d.name: {"note": "not defined: the plant has no "
                                          "linearization at this point"} for d in self.designs}
             return rec
-        rec["plant"] = pt.plant_record(plant, lin, plant.operating_point)
-        u, y, how = pt.steady_state(plant, lin, self.K, self.x_op)
+        rec["plant"] = pt.plant_record(plant, lin, plant.operating_point,
+                                       None if parts is None else parts.poles)
+        u, y, how = pt.steady_state(plant, lin, self.K, self.x_op) if parts is None else \
+            parts.steady
         rec["plant"]["steady_state"] = how
-        run = self.nominal_run if nominal else (
-            self._simulate(plant, self.designs, self.fixed) if self.plan.detection else None)
-        rec["observers"] = {d.name: self._observer(d, lin, u, y, how, run)
+        if nominal:
+            run = self.nominal_run
+        elif run is None and self.plan.detection:
+            run = self._simulate(plant, self.designs, self.fixed)
+        rec["observers"] = {d.name: self._observer(d, lin, u, y, how, run, parts)
                             for d in self.designs}
         if self.plan.redesign and not nominal:
             rec["redesigned"] = self._redesigned(plant, lin, u, y, how)
         return rec
 
-    def _observer(self, d, lin, u, y, how, run) -> dict[str, Any]:
-        out: dict[str, Any] = {"error_poles": pt.error_poles(d, pt.model_for(d, lin))}
+    def _observer(self, d, lin, u, y, how, run, parts=None) -> dict[str, Any]:
+        out: dict[str, Any] = {"error_poles": pt.error_poles(d, pt.model_for(d, lin))
+                               if parts is None else parts.error_poles[d.name]}
         if u is None:
             out.update(note=how)
         else:
-            out.update(pt.bias(d, u, y, self.signals[d.name]))
+            out.update(pt.bias(d, u, y, self.signals[d.name]) if parts is None else
+                       parts.bias[d.name])
         if run is not None:
             out["detection"] = _detection(run, d.name)
         return out

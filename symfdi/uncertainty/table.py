@@ -15,7 +15,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from symfdi._validate import boolean, check_keys, integer, located, number, table
+from symfdi._validate import boolean, check_keys, integer, linear_grid, located, number, table
 from symfdi.errors import SpecError
 
 __all__ = ["SweepPlan", "parse_sweep", "MAX_POINTS"]
@@ -133,18 +133,7 @@ def _axis(a: dict[str, Any]):
                             key="values")
         return np.array([number(v, f"values[{i}]") for i, v in enumerate(vals)])
     if kind == "range":
-        r = a["range"]
-        if not isinstance(r, list) or len(r) != 2:
-            raise SpecError(f"must be [low, high], got {r!r:.60}", key="range")
-        lo, hi = number(r[0], "range[0]"), number(r[1], "range[1]")
-        if not lo < hi:
-            raise SpecError(f"must be [low, high] with low < high, got [{lo:g}, {hi:g}]",
-                            key="range")
-        if "points" not in a:
-            raise SpecError("is required with range: the number of grid values (>= 2)",
-                            key="points")
-        return np.linspace(lo, hi, integer(a["points"], "points", minimum=2,
-                                           maximum=MAX_POINTS))
+        return linear_grid(a, MAX_POINTS)
     for k in _DISTRIBUTIONS[dist]:
         if k not in a:
             raise SpecError(f"is required for distribution = {dist!r}", key=k)
