@@ -26,6 +26,7 @@ nav:
   - The scenario: scenario.md
   - Fault diagnosis: diagnosis.md
   - Sweeps: sweep.md
+  - Gain scheduling: scheduling.md
   - The command line: cli.md
   - The design file: design-file.md
   - Python API: api.md

@@ -48,7 +48,7 @@ __all__ = ["ObserverSpec", "Spec", "load_spec", "spec_from_dict", "TIMES"]
 
 TIMES = ("continuous", "discrete")
 
-_TOP_KEYS = ("plant", "observers", "scenario", "sweep")
+_TOP_KEYS = ("plant", "observers", "scenario", "sweep", "schedule")
 _COMMON_PLANT_KEYS = ("name", "sample_time", "time")
 _EQUATION_KEYS = _COMMON_PLANT_KEYS + ("states", "inputs", "unknown_inputs", "faults",
                                        "outputs", "parameters", "definitions", "dynamics",
@@ -92,6 +92,8 @@ class Spec:
     scenario: Mapping[str, Any] | None
     #: the raw ``[sweep]`` table (docs/sweep.md), read by :mod:`symfdi.uncertainty`
     sweep: Mapping[str, Any] | None = None
+    #: the raw ``[schedule]`` table (docs/scheduling.md), read by :mod:`symfdi.scheduling`
+    schedule: Mapping[str, Any] | None = None
 
     @property
     def sample_time(self) -> float | None:
@@ -177,8 +179,11 @@ def _build(data: Any, file: str) -> Spec:
     sweep = data.get("sweep")
     if sweep is not None:
         sweep = MappingProxyType(copy.deepcopy(table(sweep, "sweep")))
+    schedule = data.get("schedule")
+    if schedule is not None:
+        schedule = MappingProxyType(copy.deepcopy(table(schedule, "schedule")))
     return Spec(file=file, plant=plant, sampled=sampled, symbolic=symbolic,
-                observers=observers, scenario=scenario, sweep=sweep)
+                observers=observers, scenario=scenario, sweep=sweep, schedule=schedule)
 
 
 def _check_finite(value: Any, key: str) -> None:

@@ -37,6 +37,7 @@ LAYERS = {
     "symfdi.export": 5, "symfdi.simulation": 5,
     "symfdi.diagnosis": 6,   # a workflow: designs (pipeline, api) and their analysis
     "symfdi.uncertainty": 6,  # a workflow: sweeps of the designs over parameters (issue 18)
+    "symfdi.scheduling": 6,   # a workflow: gain-scheduled observers over operating points
     # workflows (pipeline, api, and unlisted subpackages): WORKFLOW
     "symfdi.cli": 7,
 }
