@@ -9,17 +9,20 @@ __version__ = "0.1.0"
 
 __all__ = ["__version__", "load_spec", "plant_from_equations", "plant_from_matrices",
            "builtin_plant", "check", "design", "simulate", "monte_carlo", "write_design",
-           "load_design",
+           "load_design", "load_scheduled",
            "to_control", "register_kind", "ObserverKind", "threshold_for_rate", "false_alarm_rate",
-           "detection_delays", "dlqr", "analyze", "sweep"]
+           "detection_delays", "dlqr", "analyze", "sweep", "schedule",
+           "sensitivities", "WeakenedDesignWarning"]
 
 # Imported on first use (module-level __getattr__, PEP 562), so that
 # ``import symfdi`` stays light.
 _LAZY = {
     **{name: ("symfdi.api", name) for name in (
         "load_spec", "plant_from_equations", "plant_from_matrices", "builtin_plant",
-        "check", "design", "simulate", "monte_carlo", "write_design", "analyze", "sweep")},
+        "check", "design", "simulate", "monte_carlo", "write_design", "analyze", "sweep",
+        "schedule", "sensitivities")},
     "load_design": ("symfdi.export", "load_design"),
+    "load_scheduled": ("symfdi.scheduling.load", "load_scheduled"),
     "to_control": ("symfdi.export.control", "to_control"),
     "register_kind": ("symfdi.observers", "register_kind"),
     "ObserverKind": ("symfdi.observers", "ObserverKind"),
@@ -28,6 +31,8 @@ _LAZY = {
     "false_alarm_rate": ("symfdi.simulation.residuals", "false_alarm_rate"),
     "detection_delays": ("symfdi.simulation.residuals", "detection_delays"),
     "dlqr": ("symfdi.simulation.control", "dlqr"),
+    # a design that is weakened or degraded says so with this warning (Design.warnings)
+    "WeakenedDesignWarning": ("symfdi.errors", "WeakenedDesignWarning"),
 }
 
 

@@ -39,7 +39,8 @@ if TYPE_CHECKING:  # pragma: no cover
     from symfdi.spec import Spec
 
 __all__ = ["load_spec", "plant_from_equations", "plant_from_matrices", "builtin_plant",
-           "check", "design", "simulate", "monte_carlo", "write_design", "analyze", "sweep"]
+           "check", "design", "simulate", "monte_carlo", "write_design", "analyze", "sweep",
+           "schedule", "sensitivities"]
 
 
 def load_spec(path: str | os.PathLike) -> "Spec":
@@ -537,7 +538,8 @@ def write_design(design: "Design", path_or_dir: str | os.PathLike,
 
 
 def analyze(plant, designs: "Design | Sequence[Design] | Mapping[str, Design]" = (), *,
-            signals: Mapping[str, str] | None = None, bank: bool = True):
+            signals: Mapping[str, str] | None = None, bank: bool = True,
+            scenario: Mapping[str, Any] | None = None):
     """Fault detectability, isolability, observer signatures and a proposed bank.
 
     What ``symfdi analyze`` computes (docs/diagnosis.md): for the plant's linear
@@ -558,7 +560,12 @@ def analyze(plant, designs: "Design | Sequence[Design] | Mapping[str, Design]" =
         ``"injection"``, ``"fault"``, ``"unexplained_injection"``: as
         ``[scenario.observer.NAME] signal``).
     bank : bool, optional
-        Propose (and design) an observer bank (default True).
+        Propose (and design) an observer bank (default True), and check it by
+        simulation (docs/diagnosis.md).
+    scenario : mapping, optional
+        The keys of a ``[scenario]`` table whose faults, noise and grid the
+        bank's simulation check uses (default: a unit step of each fault
+        channel, no noise).
 
     Returns
     -------
@@ -591,7 +598,8 @@ def analyze(plant, designs: "Design | Sequence[Design] | Mapping[str, Design]" =
         if not isinstance(d, Design):
             raise SpecError(f"must be designs (symfdi.design), got {type(d).__name__}",
                             key="designs")
-    return analyze_models(linear, sampled, list(designs), dict(signals or {}), bank=bank)
+    return analyze_models(linear, sampled, list(designs), dict(signals or {}), bank=bank,
+                          scenario=scenario)
 
 
 def sweep(spec: "str | os.PathLike | Spec", table: Mapping[str, Any] | None = None):
@@ -648,3 +656,91 @@ def sweep(spec: "str | os.PathLike | Spec", table: Mapping[str, Any] | None = No
     if not isinstance(spec, Spec):
         spec = load_spec(spec)
     return sweep_spec(spec, table)
+
+
+def schedule(spec: "str | os.PathLike | Spec", table: Mapping[str, Any] | None = None):
+    """Gain-scheduled observers over a grid of operating points (docs/scheduling.md).
+
+    What ``symfdi schedule`` computes: every observer of the spec (or those the
+    ``[schedule]`` names) designed at every grid value of the scheduling
+    variable (a state held at the value, the other states and the inputs of
+    ``solve`` solved for an equilibrium; or an input set to it), assembled into
+    one scheduled observer per observer — Luenberger and Kalman models, gains
+    and operating points interpolated linearly in the variable, UIO and
+    sliding-mode designs switched to the nearest grid point — with the
+    frozen observers checked stable along the grid (at grid points and
+    midpoints; this does not prove stability while the variable moves), and,
+    with a scenario, the false alarms of the fixed and the scheduled observer
+    on the same fault-free run of the nonlinear plant moving across the grid.
+
+    Parameters
+    ----------
+    spec : str, path-like or Spec
+        A spec file (or one read by :func:`load_spec`) whose plant is given as
+        equations or a built-in model.
+    table : mapping, optional
+        The keys of a ``[schedule]`` table, used instead of the spec's own.
+
+    Returns
+    -------
+    ScheduleResult
+        ``.observers`` (name → ScheduledObserver: ``.grid``, ``.rule``,
+        ``.arrays``, ``.step(sigma, z, u, y)``, ``.stability``), ``.comparison``,
+        ``.summary()``, ``.write(dir, formats)`` (JSON, npz, mat, C).
+
+    Raises
+    ------
+    SpecError
+        A bad ``[schedule]`` key (named as ``schedule.KEY``), or none at all.
+    ConditionError
+        A grid point without an equilibrium or where a design fails, or a
+        frozen observer that is not stable (exit 3, naming the point).
+
+    Examples
+    --------
+    >>> res = symfdi.schedule("design/three_tank.toml", {"variable": "h1",
+    ...     "values": [0.3, 0.45], "solve": ["Q1"], "compare": False})
+    >>> lo = res.observers["luenberger"]
+    >>> lo.rule, lo.grid.tolist()
+    ('linear', [0.3, 0.45])
+    >>> all(r["stable"] for r in lo.stability)
+    True
+    """
+    from symfdi.scheduling import schedule_spec
+    from symfdi.spec import Spec
+
+    if not isinstance(spec, Spec):
+        spec = load_spec(spec)
+    return schedule_spec(spec, table)
+
+
+def sensitivities(spec: "str | os.PathLike | Spec"):
+    """The derivatives, at the nominal point, of the plant's poles and of each design's
+    error poles, steady fault-free bias, fault gain and gains at the scenario's sine
+    input frequencies in every plant parameter.
+
+    Computed by JAX through the plant's equations (equilibrium by the
+    implicit-function theorem, linearization, the nominal design's error
+    dynamics; eigenvalue derivatives of simple eigenvalues from their left and
+    right eigenvectors) — docs/sweep.md, :mod:`symfdi.uncertainty.sensitivity`.
+
+    Returns
+    -------
+    Sensitivities
+        ``.rows`` (one per quantity: value and derivative per parameter),
+        ``.ranking()`` (per group, the parameters by ‖p ∂q/∂p‖), ``.table()``,
+        ``.write(dir)`` (sensitivity.json, sensitivity.csv).
+
+    Raises
+    ------
+    SpecError
+        A plant not given as equations.
+    ConditionError
+        The equilibrium is not isolated (∂F/∂x over the solved states singular).
+    """
+    from symfdi.spec import Spec
+    from symfdi.uncertainty import sensitivities as run
+
+    if not isinstance(spec, Spec):
+        spec = load_spec(spec)
+    return run(spec)

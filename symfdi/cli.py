@@ -5,7 +5,8 @@
     symfdi simulate SPEC [--out DIR] [--max-memory SIZE]
     symfdi show SPEC [--json]
     symfdi analyze SPEC [--out DIR]
-    symfdi sweep SPEC [--out DIR]
+    symfdi sweep SPEC [--out DIR] [--scheduler ADDRESS] [--sensitivities]
+    symfdi schedule SPEC [--out DIR] [--format json,npz,mat,c]
 
 Exit codes: 0 success, 2 bad input (one message on stderr naming the file,
 the key and the problem), 3 a failing existence condition, 130 / 143 after
@@ -29,8 +30,8 @@ from typing import Sequence
 from symfdi import __version__
 from symfdi._format import fmt_complex
 from symfdi._progress import activity
-from symfdi.errors import (ConditionError, SpecError, SymfdiError, SymfdiWarning,
-                           WeakenedDesignWarning, one_line)
+from symfdi.errors import (SpecError, SymfdiError, SymfdiWarning, WeakenedDesignWarning,
+                           one_line)
 
 __all__ = ["main"]
 
@@ -80,6 +81,17 @@ def _parser() -> argparse.ArgumentParser:
                         "a parameter / operating-point sweep; writes sweep.json, sweep.csv, plots")
     common(sw)
     sw.add_argument("--out", help="output folder (default build/<plant name>/sweep)")
+    sw.add_argument("--scheduler", metavar="ADDRESS", help="run the points on the Dask "
+                    "cluster at ADDRESS (e.g. tcp://host:8786; needs symfdi[dask])")
+    sw.add_argument("--sensitivities", action="store_true", help="also the derivatives of "
+                    "the nominal poles and biases in every parameter, ranked; writes "
+                    "sensitivity.json, sensitivity.csv")
+    sc = sub.add_parser("schedule", help="run the spec's [schedule]: every observer designed "
+                        "over a grid of operating points, exported as one scheduled observer")
+    common(sc)
+    sc.add_argument("--out", help="output folder (default build/<plant name>/schedule)")
+    sc.add_argument("--format", default="json",
+                    help=f"comma-separated formats out of {','.join(FORMATS)} (default json)")
     return p
 
 
@@ -241,13 +253,13 @@ def _run(args) -> int:
 
         max_memory = None if args.max_memory is None else parse_size(args.max_memory)
         spec = load_spec(args.spec)
-        from symfdi.pipeline import design_all
+        from symfdi.pipeline import design_all_cached
         from symfdi.simulation import simulate_spec
 
         out = Path(args.out) if args.out else _default_out(spec, "simulation")
         with activity(f"designing {len(spec.observers)} observer(s)"):
-            designs = design_all(spec)
-        result = simulate_spec(spec, designs, out, max_memory=max_memory)
+            designs = design_all_cached(spec)   # user cache: symfdi._cache
+        result = simulate_spec(spec, designs, out, max_memory=max_memory, cache=True)
         print("\n".join(result.summary_lines()))
         sys.stdout.flush()
         _print_warnings(designs)
@@ -276,9 +288,35 @@ def _run(args) -> int:
         from symfdi._files import check_names
 
         check_names(out, ("sweep.json", "sweep.csv"), file=spec.file)
+        if args.scheduler:
+            from symfdi.uncertainty.distributed import require_dask
+
+            require_dask()
         with activity(f"sweeping {spec.plant.name}"):
-            result = sweep_spec(spec)
-        written = result.write(out)
+            result = sweep_spec(spec, scheduler=args.scheduler)
+        files, table = result.files(), ""
+        if args.sensitivities:
+            from symfdi.uncertainty import sensitivities
+
+            sens = sensitivities(spec)
+            files, table = {**files, **sens.files()}, "\n\n" + sens.table()
+        from symfdi._files import write_files
+
+        written = write_files(files, out, file=spec.file)
+        print(result.summary() + table + "\n\n" + "\n".join(f"wrote {p}" for p in written))
+        return 0
+    if args.command == "schedule":
+        from symfdi.scheduling import schedule_spec
+
+        formats = _formats(args.format)
+        spec = load_spec(args.spec)
+        out = Path(args.out) if args.out else _default_out(spec, "schedule")
+        from symfdi._files import check_names
+
+        check_names(out, (), file=spec.file)
+        with activity(f"scheduling the observers of {spec.plant.name}"):
+            result = schedule_spec(spec)
+        written = result.write(out, formats)
         print(result.summary() + "\n\n" + "\n".join(f"wrote {p}" for p in written))
         return 0
     raise AssertionError(args.command)  # argparse restricts the choices
@@ -320,7 +358,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 warnings.simplefilter("ignore")
                 warnings.showwarning = _show_warning
             warnings.simplefilter("always", SymfdiWarning)   # a degraded design says so
-            if args.command in ("design", "simulate", "analyze", "sweep"):   # Design.warnings
+            if args.command in ("design", "simulate", "analyze", "sweep",
+                                "schedule"):   # Design.warnings
                 warnings.simplefilter("ignore", WeakenedDesignWarning)
             return _run(args)
     except (KeyboardInterrupt, _Terminated) as exc:

@@ -131,11 +131,12 @@ def test_missing_file_and_bad_format(tmp_path, capsys):
 
 
 def test_console_script_and_light_imports(tmp_path):
-    """The installed command runs a matrices spec without importing casadi, jax or cvxpy."""
+    """The installed command runs a matrices spec without importing casadi, jax, cvxpy or
+    scipy.optimize."""
     spec = write(tmp_path, MATRICES + LUENBERGER + KALMAN)
     probe = ("import sys, runpy; sys.argv = ['symfdi', 'design', %r, '--out', %r];"
              "from symfdi.cli import main; code = main(sys.argv[1:]);"
-             "heavy = [m for m in ('casadi', 'jax', 'cvxpy') if m in sys.modules];"
+             "heavy = [m for m in ('casadi', 'jax', 'cvxpy', 'scipy.optimize') if m in sys.modules];"
              "print('HEAVY', heavy); sys.exit(code)") % (str(spec), str(tmp_path / "o"))
     res = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                          cwd=tmp_path, env={**os.environ, "PYTHONWARNINGS": "ignore"})

@@ -4,7 +4,6 @@ read as numbers, one-line messages (symfdi.errors)."""
 
 from __future__ import annotations
 
-import copy
 import os
 import tomllib
 from pathlib import Path
@@ -12,9 +11,9 @@ from pathlib import Path
 import pytest
 
 from symfdi import _io
-from symfdi.errors import SolverError, SpecError, one_line
+from symfdi.errors import SpecError, one_line
 from symfdi.observers import _options
-from symfdi.spec import load_spec, spec_from_dict
+from symfdi.spec import spec_from_dict
 from tests._cli import MATRICES, run, write
 
 DC_MOTOR = Path(__file__).resolve().parents[1] / "design" / "dc_motor.toml"
