@@ -343,7 +343,8 @@ def design(plant, kind: str, name: str | None = None, **options: Any) -> "Design
 
 def simulate(plant, designs: "Design | Sequence[Design] | Mapping[str, Design]",
              scenario: Mapping[str, Any] | None = None, base_dir: str | os.PathLike | None = None,
-             *, reuse: "SimulationResult | None" = None, **limits: Any) -> "SimulationResult":
+             *, reuse: "SimulationResult | None" = None, backend: str = "auto",
+             **limits: Any) -> "SimulationResult":
     """Run a scenario with the plant and the designed observers.
 
     Parameters
@@ -363,6 +364,12 @@ def simulate(plant, designs: "Design | Sequence[Design] | Mapping[str, Design]",
         settings: its simulator (compiled once) runs this scenario's signals
         (inputs, noise, faults, thresholds), which saves the set-up and the JAX
         compilation of a series of runs.
+    backend : {"auto", "numpy", "jax"}, optional
+        The engine of the run: ``numpy`` (the reference loop), ``jax`` (the same
+        step jit-compiled and scanned, compiled once per simulator and kept by
+        ``reuse``: worth it for a series of runs of sliding-mode observers, whose
+        internal steps make the numpy loop slow) or ``auto`` (JAX for a nonlinear
+        plant, numpy otherwise).
     **limits
         ``max_memory`` (bytes or a size such as ``"2G"``) and ``max_work``, as
         for ``symfdi simulate --max-memory``.
@@ -389,6 +396,9 @@ def simulate(plant, designs: "Design | Sequence[Design] | Mapping[str, Design]",
     from symfdi.simulation.run import simulate as _simulate
     from symfdi.simulation.scenario import parse_scenario
 
+    if backend not in ("auto", "numpy", "jax"):
+        raise SpecError(f"unknown backend {backend!r}; use 'auto', 'numpy' or 'jax'",
+                        key="backend")
     if isinstance(designs, Design):
         designs = [designs]
     elif isinstance(designs, Mapping):
@@ -404,8 +414,9 @@ def simulate(plant, designs: "Design | Sequence[Design] | Mapping[str, Design]",
     spec = _with_observers(spec, observers)
     sc = parse_scenario(spec.scenario, spec, file=file)
     if reuse is not None:
-        return _simulate(sc, designs, setup=reuse.setup.with_scenario(sc), **limits)
-    return _simulate(sc, designs, **limits)
+        return _simulate(sc, designs, setup=reuse.setup.with_scenario(sc), backend=backend,
+                         **limits)
+    return _simulate(sc, designs, backend=backend, **limits)
 
 
 #: The Monte-Carlo simulator of each result's set-up, compiled once (see monte_carlo).

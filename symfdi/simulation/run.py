@@ -426,7 +426,7 @@ def _thresholds(setup: Setup, fault_free: Trace | None, progress,
 def simulate(scenario: Scenario, designs: Sequence[Design] | Mapping[str, Design] | None = None,
              *, setup: Setup | None = None, progress: bool | None = None,
              max_memory: int | str | None = None, max_work: int | None = None,
-             cache: bool = False):
+             cache: bool = False, backend: str = "auto"):
     """Run the scenario once with ``designs``; thresholds, detections and isolation.
 
     ``progress``: True shows progress on stderr, False hides it, None (default)
@@ -438,6 +438,9 @@ def simulate(scenario: Scenario, designs: Sequence[Design] | Mapping[str, Design
     ``max_work`` (internal steps) bound the simulation, checked before it runs.
     ``cache``: Monte-Carlo thresholds kept in the user cache (:func:`monte_carlo`;
     ``symfdi simulate`` sets it).
+    ``backend``: the engine of the run (and of its fault-free run), as
+    :meth:`~symfdi.simulation.engine.Engine.run`: ``numpy``, ``jax`` (compiled once per
+    engine, so a ``setup`` reused keeps it) or ``auto``.
 
     Returns
     -------
@@ -467,7 +470,7 @@ def simulate(scenario: Scenario, designs: Sequence[Design] | Mapping[str, Design
     line = False if prog else progress
     quiet = lambda: np.errstate(over="ignore", invalid="ignore")  # divergence: refused below
     with quiet(), activity(f"simulating {scenario.samples} samples", line):
-        trace = eng.run(setup.x0, setup.xhat0, setup.base, progress=prog)
+        trace = eng.run(setup.x0, setup.xhat0, setup.base, progress=prog, backend=backend)
     check_finite(trace, setup)
     fault_free = None
     needs_ff = scenario.threshold.mode == "fault_free" and any(
@@ -476,7 +479,8 @@ def simulate(scenario: Scenario, designs: Sequence[Design] | Mapping[str, Design
         with quiet(), activity("simulating the fault-free run", line):
             fault_free = eng.run(setup.x0, setup.xhat0, setup.base.replace(
                 f_in=np.zeros_like(setup.base.f_in), f=np.zeros_like(setup.base.f),
-                f_y=np.zeros_like(setup.base.f_y)), progress=prog)
+                f_y=np.zeros_like(setup.base.f_y)), progress=prog,
+                backend=backend)
         check_finite(fault_free, setup, "the fault-free run")
     elif needs_ff:
         fault_free = trace
