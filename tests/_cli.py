@@ -29,3 +29,18 @@ A = [[0.0, 1.0], [-2.0, -3.0]]
 B = [[0.0], [1.0]]
 C = [[1.0, 0.0]]
 """
+
+#: The same plant with both states measured, sampled at 10 ms (simulation specs).
+MEASURED = """
+[plant]
+name = "toy"
+A = [[0.0, 1.0], [-2.0, -3.0]]
+B = [[0.0], [1.0]]
+C = [[1.0, 0.0], [0.0, 1.0]]
+sample_time = 0.01
+"""
+
+
+def luenberger(poles: str = "[-5.0, -6.0]") -> str:
+    """An ``[observers.lo]`` Luenberger table with the given poles (TOML text)."""
+    return f'\n[observers.lo]\nkind = "luenberger"\npoles = {poles}\n'

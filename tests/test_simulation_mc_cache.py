@@ -14,20 +14,9 @@ from symfdi import _cache
 from symfdi.pipeline import design_all
 from symfdi.simulation import parse_scenario
 from symfdi.simulation.run import _mc_content, monte_carlo, prepare, simulate
-from tests._cli import run, write
+from tests._cli import MEASURED, luenberger, run, write
 
-SPEC = """
-[plant]
-name = "toy"
-A = [[0.0, 1.0], [-2.0, -3.0]]
-B = [[0.0], [1.0]]
-C = [[1.0, 0.0], [0.0, 1.0]]
-sample_time = 0.01
-
-[observers.lo]
-kind = "luenberger"
-poles = [-5.0, -6.0]
-
+SPEC = MEASURED + luenberger() + """
 [scenario]
 model = "linear"
 samples = 60

@@ -19,7 +19,7 @@ from symfdi.simulation.limits import (available_memory, check_limits, memory_bud
 from symfdi.simulation.residuals import isolate, threshold_for_rate
 from symfdi.simulation.run import monte_carlo, prepare, simulate
 from tests import test_simulation_scenario as tss
-from tests._cli import run, write
+from tests._cli import MEASURED, luenberger, run, write
 
 #: An open-loop unstable plant (eigenvalues 1 and -2): e^t overflows float64 after ~710 s.
 UNSTABLE = """
@@ -39,18 +39,7 @@ model = "linear"
 initial_state = { x1 = 1.0 }
 """
 
-STABLE = """
-[plant]
-name = "toy"
-A = [[0.0, 1.0], [-2.0, -3.0]]
-B = [[0.0], [1.0]]
-C = [[1.0, 0.0], [0.0, 1.0]]
-sample_time = 0.01
-
-[observers.lo]
-kind = "luenberger"
-poles = [-5.0, -6.0]
-
+STABLE = MEASURED + luenberger() + """
 [scenario]
 model = "linear"
 """

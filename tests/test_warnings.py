@@ -26,7 +26,7 @@ from symfdi.observers import canonical as cn
 from symfdi.observers.base import DesignWarning, make_design
 from symfdi.pipeline import design_all
 from symfdi.spec import load_spec
-from tests._cli import MATRICES, run, write
+from tests._cli import MATRICES, MEASURED, luenberger, run, write
 
 ROOT = Path(__file__).resolve().parents[1]
 DESIGNS = sorted((ROOT / "design").glob("*.toml"))
@@ -297,18 +297,7 @@ def test_tan_edwards_default_alpha_on_a_slow_plant_without_zeros():
 
 
 def test_simulate_prints_warnings_under_its_summary(tmp_path, capsys):
-    spec = write(tmp_path, """
-[plant]
-name = "toy"
-A = [[0.0, 1.0], [-2.0, -3.0]]
-B = [[0.0], [1.0]]
-C = [[1.0, 0.0], [0.0, 1.0]]
-sample_time = 0.01
-
-[observers.lo]
-kind = "luenberger"
-poles = [-500.0, -600.0]
-
+    spec = write(tmp_path, MEASURED + luenberger("[-500.0, -600.0]") + """
 [scenario]
 model = "linear"
 duration = 0.1
