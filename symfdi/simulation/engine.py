@@ -215,7 +215,7 @@ class Engine:
         for fm in self.forms:
             if fm.name in names:
                 raise SpecError(f"observer name {fm.name!r} appears twice",
-                                key=f"scenario.observers")
+                                key="scenario.observers")
             names.add(fm.name)
             if fm.discrete and abs(fm.design.plant.sample_time - self.Ts) > 1e-12 * self.Ts:
                 raise SpecError(f"observer {fm.name!r} is discrete with sample time "
@@ -543,7 +543,7 @@ class Engine:
         """ỹ of observer i; ``y`` (the measured output) may be passed to avoid re-evaluating h."""
         if self.nonlinear is None:
             return X @ self.yt_X[i].T + w @ self.yt_w[i].T
-        mp, fm = self._maps[i], self.forms[i]
+        mp = self._maps[i]
         if y is None:
             y = self.measured(xp, X, w)
         return y @ mp["Sy"].T - mp["y_op"]
